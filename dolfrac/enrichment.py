@@ -369,12 +369,14 @@ class EnrichedSpace:
     def __init__(self, bg: Background, geo: Geometry, registry: list | None = None,
                  opts: cut.CutOptions | None = None, quadrature_degree: int = 8,
                  tip_radius_factor: float = 2.0, pressure: bool = False,
-                 fluid_points: list[tuple[int, np.ndarray]] = ()):
+                 fluid_points: list[tuple[int, np.ndarray]] = (), pressure_scale: float = 1.0):
         """``pressure``: add the fluid pressure of the HF cracks (``fluid.FluidNetwork``)
         as a last component of W and a last block of the unknowns; ``fluid_points``:
-        (crack, point) pairs that must be fluid nodes (injection points)."""
+        (crack, point) pairs that must be fluid nodes (injection points);
+        ``pressure_scale`` S (Pa): the pressure unknowns are p/S (see ``pressure``)."""
         self.bg, self.geo = bg, geo
         self.with_pressure = pressure
+        self.pressure_scale = float(pressure_scale)
         self.fluid_points = [(k, np.asarray(p, float)) for k, p in fluid_points]
         self.registry = REGISTRY if registry is None else registry
         self.opts = opts or cut.CutOptions()
@@ -595,6 +597,7 @@ class EnrichedSpace:
         self.W = fem.functionspace(cm, ("Lagrange", 1, (2 * self.n_fields + int(self.with_pressure),)))
         blocks = [(self.bg.imap, 2), (self.enr_imap, 1)]
         self.fluid = None
+        self.p_scale = fem.Constant(cm, self.pressure_scale)
         if self.with_pressure:
             from dolfrac.fluid import FluidNetwork, arc_length
 
@@ -753,8 +756,13 @@ class EnrichedSpace:
         return [ufl.as_vector([w[2 * f], w[2 * f + 1]]) for f in range(self.n_fields)]
 
     def pressure(self, w):
-        """The fluid pressure component of a W-function or argument (Pa)."""
-        return w[2 * self.n_fields]
+        """The fluid pressure (Pa) of a W-function or argument: S·w_p, the unknown w_p
+        being p/S. With S ≈ E' the pressure unknowns are commensurate with the
+        displacements (m) and, since the test function is scaled alike, the fluid
+        rows of the residual with the force rows: the SNES norms, the step test
+        Eq. (14) and the line search then weigh both physics (unscaled, ‖U‖ would be
+        the pressure in Pa alone)."""
+        return self.p_scale * w[2 * self.n_fields]
 
     def cell_integrals(self):
         """(tag, quadrature degree, G) of each group of cut-mesh cells: integrate a

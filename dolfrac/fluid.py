@@ -57,11 +57,7 @@ class FluidNetwork:
             v = facet_vertices.get(k, np.empty(0, dtype=np.int64))
             sv = arc_length(cracks[k], vertex_x[v]) if len(v) else np.empty(0)
             prim = sv[primary[k]] if len(v) else np.empty(0)
-            c = cracks[k]
-            # tips are sub-cell vertices (the cut splits the tip cell through them); other
-            # polyline vertices are not when the crack is straight there: no node for them
-            ends = [s for s, tip in ((0.0, c.tip_start), (c.length, c.tip_end)) if tip]
-            allv = np.concatenate(comm.allgather(prim) + [np.asarray((extra_s or {}).get(k, []) + ends, float)])
+            allv = np.concatenate(comm.allgather(prim) + [np.asarray((extra_s or {}).get(k, []), float)])
             allv.sort()
             keep = np.concatenate([[True], np.diff(allv) > tol]) if len(allv) else np.empty(0, bool)
             nodes = allv[keep]

@@ -33,6 +33,9 @@ from dolfrac.forms.lubrication import cubic_law, fluid_terms
 from dolfrac.mechanics import ElasticModel, State
 
 
+MAX_FAILURES = 30  # Newton failures allowed in one step's Δt search (continuation included)
+
+
 @dataclass(frozen=True)
 class Fluid:
     """Newtonian fluid: viscosity μ (Pa·s), injection rate Q_inj (m²/s, into the
@@ -75,17 +78,27 @@ class FluidState:
 
 
 class HydraulicModel:
-    """Elasticity + lubrication on one HF (crack ``crack``) fed at ``injection`` (m)."""
+    """Elasticity + lubrication on one HF (crack ``crack``) fed at ``injection`` (m).
+
+    ``penalty`` k_N (Pa/m) of the face contact (default 100 E'/h_min);
+    ``residual_aperture`` w_r (m) of closed walls in the flow law
+    (``lubrication.hydraulic_aperture``); ``dt_tol``: |K_e/K_IC − 1| accepted.
+    """
 
     def __init__(self, elastic: ElasticModel, fluid: Fluid, crack: int, injection, penalty: float | None = None,
-                 law=cubic_law, dt_tol: float = 0.01, options: dict | None = None):
+                 law=cubic_law, dt_tol: float = 0.01, options: dict | None = None,
+                 residual_aperture: float = 1e-7):
         self.el, self.fluid, self.k, self.injection = elastic, fluid, crack, np.asarray(injection, float)
         self.law, self.dt_tol = law, dt_tol
+        if residual_aperture <= 0:
+            raise ValueError(f"residual_aperture: must be > 0 (got {residual_aperture})")
+        self.residual_aperture = float(residual_aperture)
         mat = elastic.material
         self.penalty = penalty if penalty is not None else 100.0 * mat.E_prime / elastic.bg.hmin
-        self.options = {"snes_rtol": 1e-12, "snes_atol": 1e-13, "snes_stol": 1e-8, "snes_max_it": 50,
-                        "snes_divergence_tolerance": 1e300,  # residual scales differ by ~1e10
-                        "snes_linesearch_type": "l2",
+        # plain Newton (the paper's); with the pressure scaled (``EnrichedSpace.pressure``)
+        # the step test Eq. (14) is meaningful; globalised by continuation in Δt (``step``)
+        self.options = {"snes_rtol": 1e-12, "snes_atol": 0.0, "snes_stol": 1e-8, "snes_max_it": 20,
+                        "snes_divergence_tolerance": 1e6, "snes_linesearch_type": "basic",
                         **(options or {})}
         self.gauss = basix.make_quadrature(basix.CellType.interval, 4)
 
@@ -94,7 +107,7 @@ class HydraulicModel:
         m = self.el
         return enr.EnrichedSpace(m.bg, geo, opts=m.cut_options, quadrature_degree=m.quadrature_degree,
                                  tip_radius_factor=m.tip_radius_factor, pressure=True,
-                                 fluid_points=[(self.k, self.injection)])
+                                 fluid_points=[(self.k, self.injection)], pressure_scale=m.material.E_prime)
 
     def problem(self, es: enr.EnrichedSpace):
         """The coupled problem on ``es`` (Δt a Constant): (problem, dt constant, state)."""
@@ -102,11 +115,10 @@ class HydraulicModel:
         cm = es.cmesh
         u_bg, w, sigma_cut, F_bg, F_cut = m.fields(es)
         dt = fem.Constant(cm, 1.0)
-        self.w_floor = fem.Constant(cm, 0.0)
+        self.w_res = fem.Constant(cm, self.residual_aperture)
         _, _, dS = el.cut_measures(es)
         F_cut = F_cut + fluid_terms(es, w, ufl.TestFunction(es.W), dS, dt, fem.Constant(cm, self.fluid.mu),
-                                    fem.Constant(cm, self.penalty), self.law, self.w_floor,
-                                    fem.Constant(cm, 1e-12))
+                                    fem.Constant(cm, self.penalty), self.law, self.w_res)
         pb = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, slv.dirichlet_dofs(es, m.constrained_nodes),
                                  prefix=m.prefix + "hf_", options={**self.options, **m.petsc_options})
         pb.rhs_extra = pb.x.duplicate()
@@ -120,7 +132,7 @@ class HydraulicModel:
         return {0: float(self.sigma(es, c.points[:1])[0]), 1: float(self.sigma(es, c.points[-1:])[0])}
 
     def _sources(self, pb, es, fs: FluidState, dt: float) -> float:
-        """rhs_extra ← −∫ q w_n + ∫ q ΔL − q(0) Q Δt on the fluid dofs; returns the
+        """rhs_extra ← S·(−∫ q w_n + ∫ q ΔL − q(0) Q Δt) on the fluid dofs; returns the
         leaked volume of the trial step."""
         fl = es.fluid
         k = self.k
@@ -145,6 +157,7 @@ class HydraulicModel:
         vals = -b_old + leak
         inj = int(np.argmin(np.abs(sig_nodes)))
         vals[inj] -= self.fluid.Q_inj * dt
+        vals *= es.pressure_scale  # the fluid rows are scaled with the pressure (es.pressure)
         v = pb.rhs_extra
         v.zeroEntries()
         if es.comm.rank == 0:
@@ -206,7 +219,7 @@ class HydraulicModel:
         inj = int(np.argmin(np.abs(self.sigma(es, fl.node_x(self.k)))))
         val = 0.0
         if es.comm.rank == 0:
-            val = float(x.getValue(int(es.columns.global_indices(2)[fl.offset[self.k] + inj])))
+            val = es.pressure_scale * float(x.getValue(int(es.columns.global_indices(2)[fl.offset[self.k] + inj])))
         return es.comm.bcast(val, root=0)
 
     # -- the time control -----------------------------------------------------------
@@ -220,29 +233,40 @@ class HydraulicModel:
 
         failures = []
 
-        def ratio(dt: float) -> float:
-            """K_e/K_IC − 1 at Δt; a failed Newton solve counts as an overshoot (the
-            search then cuts Δt) and restarts from the last converged state."""
+        def solve_at(dt: float, depth: int = 0) -> None:
+            """Newton at Δt from the converged trial nearest in log Δt (the first solve
+            of a space starts from a closed crack, see ``fluid_terms``). If Newton
+            fails, continue in Δt: solve at the geometric midpoint between that trial
+            and Δt first (a genuine trial too), then retry, up to ``depth`` 4."""
             dtc.value = dt
             leaked = self._sources(pb, es, fs, dt)
-            good = [t for t in trials if "x" in t]
-            if good:
-                good[-1]["x"].copy(pb.x)
-            else:
-                pb.x.zeroEntries()
+            good = sorted(trials, key=lambda t: abs(np.log(t["dt"] / dt)))
+            near = good[0] if good else None
             try:
-                if not good:  # start Newton from an open crack (see fluid_terms)
-                    self.w_floor.value = 1e-3 * self.el.bg.hmin
-                    pb.solve()
-                    self.w_floor.value = 0.0
+                if near is None:  # homotopy in the residual aperture, down to its value
+                    pb.x.zeroEntries()
+                    try:
+                        for w_r in np.geomspace(1e-3 * self.el.bg.hmin, self.residual_aperture, 4)[:-1]:
+                            self.w_res.value = w_r
+                            pb.solve()
+                    finally:
+                        self.w_res.value = self.residual_aperture
+                elif len(good) > 1 and good[1]["dt"] != near["dt"]:  # secant predictor in Δt
+                    a, b = near, good[1]
+                    pb.x.waxpy((dt - a["dt"]) / (b["dt"] - a["dt"]), b["x"] - a["x"], a["x"])
+                else:
+                    near["x"].copy(pb.x)
                 pb.solve()
             except slv.SolveError as exc:
-                self.w_floor.value = 0.0
                 failures.append({"dt": dt, "error": str(exc), "residuals": exc.history[-5:]})
-                if len(failures) > 12:
+                if len(failures) > MAX_FAILURES:
                     raise slv.SolveError(f"{len(failures)} Newton failures in the Δt search (last at Δt = "
                                          f"{dt:.4g} s: {exc})", exc.reason, exc.history) from exc
-                return 1.0
+                if near is None or depth >= 4:
+                    raise
+                solve_at(float(np.sqrt(near["dt"] * dt)), depth + 1)
+                solve_at(dt, depth + 1)
+                return
             sifs = self.el.sifs(state)
             KI = np.array([s["KI"] for s in sifs])
             KII = np.array([s["KII"] for s in sifs])
@@ -250,7 +274,18 @@ class HydraulicModel:
             r = float(np.max(np.where(active, Ke, -np.inf)) / K_IC) if any(active) else 0.0
             trials.append({"dt": dt, "ratio": r, "newton": pb.snes.getIterationNumber(), "leaked": leaked,
                            "sifs": sifs, "x": pb.x.copy()})
-            return r - 1.0
+
+        def ratio(dt: float) -> float:
+            """K_e/K_IC − 1 at Δt. A Newton failure that continuation cannot cure
+            counts as an overshoot (the search then cuts Δt)."""
+            try:
+                solve_at(dt)
+            except slv.SolveError:
+                if len(failures) > MAX_FAILURES:
+                    raise
+                return 1.0
+            t = trials[-1]
+            return t["ratio"] - 1.0 if t["dt"] == dt else 1.0
 
         t0 = time.perf_counter()
         lo, hi = 0.0, dt_guess
@@ -274,8 +309,12 @@ class HydraulicModel:
                     lo, f_lo = lo_try, f_try
                     break
                 hi, f_hi = lo_try, f_try
+        if not trials:
+            last = failures[-1] if failures else {"dt": hi, "error": "none", "residuals": []}
+            raise slv.SolveError(f"{len(failures)} Newton failures in the Δt search, none converged (last at Δt = "
+                                 f"{last['dt']:.4g} s: {last['error']})", 0, last["residuals"])
         it = 0
-        best = min(trials, key=lambda r: abs(r["ratio"] - 1.0)) if trials else {"ratio": np.inf}
+        best = min(trials, key=lambda r: abs(r["ratio"] - 1.0))
         while abs(best["ratio"] - 1.0) > self.dt_tol and it < 40:
             # Illinois (regula falsi) on Δt
             dt = hi - f_hi * (hi - lo) / (f_hi - f_lo) if f_hi != f_lo else 0.5 * (lo + hi)

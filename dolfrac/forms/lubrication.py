@@ -44,17 +44,25 @@ def tangential_derivative(f, n_plus):
     return ufl.dot(ufl.grad(f)("+"), t)
 
 
-def fluid_terms(es, w, z, dS, dt, mu, penalty, law: Callable = cubic_law, w_floor=0.0, w_eps=1e-9):
+def hydraulic_aperture(w, w_res, w_eps):
+    """Aperture (m) seen by the flow law: (max(w, 0)³ + w_r³)^(1/3), max smoothed by
+    ``positive_part``. The residual hydraulic aperture w_r of closed fracture walls
+    keeps the conductivity positive where the faces touch (tips of a sub-critical
+    crack, new crack length not yet reached by the fluid), so that the pressure stays
+    defined there; with w_r ≪ w it changes k(w) by (w_r/w)³."""
+    return (positive_part(w, w_eps) ** 3 + w_res**3) ** (1.0 / 3.0)
+
+
+def fluid_terms(es, w, z, dS, dt, mu, penalty, law: Callable = cubic_law, w_res=0.0, w_eps=1e-12):
     """Residual terms of the coupled problem on the HF faces: the lubrication of
     Eq. (6) (test: pressure component of z) and the face load of Eq. (5) (test: the
-    displacement of z): −∫ (p + k_N max(−w, 0)) [[δu]]·n dΓ. ``w_floor`` (m) is added
-    to the aperture in the conductivity only to start Newton from a closed crack (with
-    k = 0 the first Newton system is singular); the solution is then continued with
-    ``w_floor`` = 0. ``w_eps`` (m) smooths max(w, 0) in the conductivity."""
+    displacement of z): −∫ (p + k_N max(−w, 0)) [[δu]]·n dΓ. The conductivity is
+    ``law`` of the ``hydraulic_aperture`` (residual aperture ``w_res``, m; ``w_eps``,
+    m, smooths max(w, 0))."""
     n = ufl.FacetNormal(es.cmesh)
     p, q = es.pressure(w), es.pressure(z)
     aperture = opening(es.jump(w), n("+"))
-    lub = (q("+") * aperture + dt * law(positive_part(aperture, w_eps) + w_floor, mu)
+    lub = (q("+") * aperture + dt * law(hydraulic_aperture(aperture, w_res, w_eps), mu)
            * tangential_derivative(q, n("+")) * tangential_derivative(p, n("+")))
     load = -(p("+") + penalty * ufl.max_value(-aperture, 0.0)) * opening(es.jump(z), n("+"))
     return (lub + load) * dS(enr.HF_FACE)
