@@ -142,6 +142,7 @@ class _SignKind:
     n_data = 1
     constant_per_cell = True
     on_boundary = True
+    persistent = True  # an instance means the same thing after the level sets move
 
     def crack_of(self, inst) -> int:
         return inst
@@ -253,6 +254,7 @@ class TipBranch:
     n_data = 3
     constant_per_cell = False
     on_boundary = False
+    persistent = False  # tips are renumbered and move
 
     def instances(self, geo: Geometry) -> list[int]:
         return list(range(len(geo.tips())))
@@ -470,6 +472,29 @@ class EnrichedSpace:
         for j, s in enumerate(self.slots):
             s.dof_first = local_first[:, j]
         self.n_enriched_global = self.enr_imap.size_global
+
+    def transfer(self, old: "EnrichedSpace", x_old: PETSc.Vec, x: PETSc.Vec) -> None:
+        """x ← a solution x_old on an older space of the same background, as an
+        initial guess: the standard dofs and the dofs of persistent kinds (same kind,
+        instance and node on both) are copied, the others set to 0."""
+        x.zeroEntries()
+        xa, xo = x.array, x_old.array_r
+        r, ro = x.getOwnershipRange()[0], x_old.getOwnershipRange()[0]
+        n = 2 * self.bg.imap.size_local
+        xa[self.columns.global_indices(0)[:n] - r] = xo[old.columns.global_indices(0)[:n] - ro]
+        no = self.bg.imap.size_local
+        g_new, g_old = self.columns.global_indices(1), old.columns.global_indices(1)
+        for s in self.slots:
+            if not getattr(s.kind, "persistent", False):
+                continue
+            for inst, mask in zip(s.instances, s.masks):
+                for so in old.slots:
+                    if so.kind.name == s.kind.name and inst in so.instances:
+                        nodes = np.nonzero(mask[:no] & so.masks[so.instances.index(inst)][:no])[0]
+                        k = np.arange(2 * s.kind.n_functions)
+                        new_j = (s.dof_first[nodes][:, None] + k).ravel()
+                        old_j = (so.dof_first[nodes][:, None] + k).ravel()
+                        xa[g_new[new_j] - r] = xo[g_old[old_j] - ro]
 
     def enriched_nodes(self) -> dict[str, np.ndarray]:
         """Owned enriched node indices per kind name."""

@@ -34,6 +34,9 @@ from dolfrac.mechanics import ElasticModel, State
 
 
 MAX_FAILURES = 30  # Newton failures allowed in one step's Δt search (continuation included)
+SUPERCRITICAL = 1e-3  # after the first step, K_e > K_IC at Δt ≤ this × the guess (the last
+# Δt): the step takes that Δt (a tip that lagged a step behind the other one on a mesh
+# that is not symmetric grows at once)
 
 
 @dataclass(frozen=True)
@@ -57,12 +60,12 @@ class Fluid:
 @dataclass
 class FluidState:
     """What carries over between steps: time, volumes, the old aperture samples
-    (σ_q, w_q·weight_q) and the front history (t, σ_front) of each crack end."""
+    (σ_q, w_q·weight_q, weight_q) and the front history (t, σ_front) of each crack end."""
 
     t: float = 0.0
     injected: float = 0.0
     leaked: float = 0.0
-    samples: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0))
+    samples: tuple[np.ndarray, np.ndarray, np.ndarray] = (np.empty(0), np.empty(0), np.empty(0))
     fronts: dict = field(default_factory=dict)  # end (0/1) -> list[(t, σ)]
 
     def arrival(self, sigma: np.ndarray, t_new: float, front_new: dict) -> np.ndarray:
@@ -151,7 +154,9 @@ class HydraulicModel:
             sq = (a[:, None] + (b - a)[:, None] * pts[None, :, 0]).ravel()
             wq = ((b - a)[:, None] * wts[None, :]).ravel()
             t0 = fs.arrival(sq + shift, fs.t + dt, self.fronts(es))
-            dl = carter_leakoff(self.fluid.C_L, t0, fs.t, fs.t + dt) * wq
+            # no more than the old aperture can leak: nothing from closed or dry parts
+            w_old = self.aperture_at(fs.samples, sq + shift) if len(fs.samples[0]) else np.zeros_like(sq)
+            dl = np.minimum(carter_leakoff(self.fluid.C_L, t0, fs.t, fs.t + dt), np.maximum(w_old, 0.0)) * wq
             leak = fl.hat_integrals(k, sq, dl)
             leaked = float(dl.sum())
         vals = -b_old + leak
@@ -166,10 +171,9 @@ class HydraulicModel:
         v.assemble()
         return leaked
 
-    def opening_samples(self, es: enr.EnrichedSpace, w: fem.Function) -> tuple[np.ndarray, np.ndarray]:
-        """(σ_q, w_q·weight_q) at the Gauss points of every HF facet of crack k on this
-        rank, gathered to all ranks; Σ w_q·weight_q = fracture volume (m²). The
-        aperture itself is ``w_q·weight_q / weights`` (``self.last_weights``)."""
+    def opening_samples(self, es: enr.EnrichedSpace, w: fem.Function) -> tuple[np.ndarray, ...]:
+        """(σ_q, w_q·weight_q, weight_q) at the Gauss points of every HF facet of crack
+        k on this rank, gathered to all ranks; Σ w_q·weight_q = fracture volume (m²)."""
         cm = es.cmesh
         crack = es.geo.cracks[self.k]
         f = es.crack_facets[self.k]
@@ -204,15 +208,15 @@ class HydraulicModel:
         else:
             wq, sq, weights = np.empty(0), np.empty(0), np.empty(0)
         comm = es.comm
-        self.last_weights = np.concatenate(comm.allgather(weights))
-        return np.concatenate(comm.allgather(sq)), np.concatenate(comm.allgather(wq))
+        return tuple(np.concatenate(comm.allgather(a)) for a in (sq, wq, weights))
 
-    def aperture_at(self, samples, sigma: float) -> float:
-        """Aperture (m) at arc length σ from the injection point, interpolated from
-        the last ``opening_samples``."""
-        s, wq = samples
+    @staticmethod
+    def aperture_at(samples, sigma):
+        """Aperture (m) at arc length(s) σ from the injection point, interpolated from
+        ``opening_samples`` (0 beyond them)."""
+        s, wq, weights = samples
         order = np.argsort(s)
-        return float(np.interp(sigma, s[order], (wq / self.last_weights)[order]))
+        return np.interp(sigma, s[order], (wq / weights)[order], left=0.0, right=0.0)
 
     def injection_pressure(self, es: enr.EnrichedSpace, x: PETSc.Vec) -> float:
         fl = es.fluid
@@ -223,9 +227,42 @@ class HydraulicModel:
         return es.comm.bcast(val, root=0)
 
     # -- the time control -----------------------------------------------------------
-    def step(self, geo: enr.Geometry, fs: FluidState, dt_guess: float, active: list[bool]) -> dict:
+    def _first_solve(self, es, pb, previous) -> None:
+        """The first Newton solve on a space (Δt set): from the previous step's
+        solution ``previous`` = (space, x, σ of its fluid nodes) carried over (``EnrichedSpace.transfer``,
+        the pressure interpolated in σ), else, or if that fails, from a closed crack
+        by a homotopy in the residual aperture, from 10⁻³ h_min down to its value."""
+        if previous is not None:
+            old, x_old, sigma_old = previous
+            es.transfer(old, x_old, pb.x)
+            if es.comm.rank == 0:
+                fo, fn = old.fluid, es.fluid
+                p_old = x_old.getValues(old.columns.global_indices(2)[fo.offset[self.k]: fo.offset[self.k]
+                                                                      + len(sigma_old)].astype(PETSc.IntType))
+                p = np.interp(self.sigma(es, fn.node_x(self.k)), sigma_old, p_old)
+                pb.x.setValues(es.columns.global_indices(2)[fn.offset[self.k]: fn.offset[self.k]
+                                                            + len(p)].astype(PETSc.IntType), p)
+            pb.x.assemble()
+            try:
+                pb.solve()
+                return
+            except slv.SolveError:
+                pass
+        pb.x.zeroEntries()
+        try:
+            for w_r in np.geomspace(1e-3 * self.el.bg.hmin, self.residual_aperture, 4)[:-1]:
+                self.w_res.value = w_r
+                pb.solve()
+        finally:
+            self.w_res.value = self.residual_aperture
+        pb.solve()
+
+    def step(self, geo: enr.Geometry, fs: FluidState, dt_guess: float, active: list[bool],
+             previous: tuple | None = None) -> dict:
         """Solve the step at the critical Δt. Returns a record with the state, its SIFs,
-        Δt, the Newton counts and the volumes; ``fs`` is not modified."""
+        Δt, the Newton counts and the volumes; ``fs`` is not modified. ``previous``:
+        (space, solution, σ of its fluid nodes) of the previous step, the first
+        initial guess."""
         es = self.space(geo)
         pb, dtc, state = self.problem(es)
         trials = []
@@ -234,29 +271,23 @@ class HydraulicModel:
         failures = []
 
         def solve_at(dt: float, depth: int = 0) -> None:
-            """Newton at Δt from the converged trial nearest in log Δt (the first solve
-            of a space starts from a closed crack, see ``fluid_terms``). If Newton
-            fails, continue in Δt: solve at the geometric midpoint between that trial
+            """Newton at Δt from the converged trial nearest in log Δt (the first one:
+            ``_first_solve``). If Newton fails, continue in Δt: solve at the geometric midpoint between that trial
             and Δt first (a genuine trial too), then retry, up to ``depth`` 4."""
             dtc.value = dt
             leaked = self._sources(pb, es, fs, dt)
             good = sorted(trials, key=lambda t: abs(np.log(t["dt"] / dt)))
             near = good[0] if good else None
             try:
-                if near is None:  # homotopy in the residual aperture, down to its value
-                    pb.x.zeroEntries()
-                    try:
-                        for w_r in np.geomspace(1e-3 * self.el.bg.hmin, self.residual_aperture, 4)[:-1]:
-                            self.w_res.value = w_r
-                            pb.solve()
-                    finally:
-                        self.w_res.value = self.residual_aperture
-                elif len(good) > 1 and good[1]["dt"] != near["dt"]:  # secant predictor in Δt
-                    a, b = near, good[1]
-                    pb.x.waxpy((dt - a["dt"]) / (b["dt"] - a["dt"]), b["x"] - a["x"], a["x"])
+                if near is None:
+                    self._first_solve(es, pb, previous)
                 else:
-                    near["x"].copy(pb.x)
-                pb.solve()
+                    if len(good) > 1 and good[1]["dt"] != near["dt"]:  # secant predictor in Δt
+                        a, b = near, good[1]
+                        pb.x.waxpy((dt - a["dt"]) / (b["dt"] - a["dt"]), b["x"] - a["x"], a["x"])
+                    else:
+                        near["x"].copy(pb.x)
+                    pb.solve()
             except slv.SolveError as exc:
                 failures.append({"dt": dt, "error": str(exc), "residuals": exc.history[-5:]})
                 if len(failures) > MAX_FAILURES:
@@ -275,52 +306,68 @@ class HydraulicModel:
             trials.append({"dt": dt, "ratio": r, "newton": pb.snes.getIterationNumber(), "leaked": leaked,
                            "sifs": sifs, "x": pb.x.copy()})
 
-        def ratio(dt: float) -> float:
-            """K_e/K_IC − 1 at Δt. A Newton failure that continuation cannot cure
-            counts as an overshoot (the search then cuts Δt)."""
+        def ratio(dt: float) -> float | None:
+            """K_e/K_IC − 1 at Δt, None if Newton fails even with continuation."""
             try:
                 solve_at(dt)
             except slv.SolveError:
                 if len(failures) > MAX_FAILURES:
                     raise
-                return 1.0
-            t = trials[-1]
-            return t["ratio"] - 1.0 if t["dt"] == dt else 1.0
+                return None
+            return trials[-1]["ratio"] - 1.0
+
+        def no_step(why: str):
+            last = failures[-1] if failures else {"dt": dt_guess, "error": "none", "residuals": []}
+            return slv.SolveError(f"{why}; {len(failures)} Newton failures in the Δt search (last at Δt = "
+                                  f"{last['dt']:.4g} s: {last['error']})", 0, last["residuals"])
 
         t0 = time.perf_counter()
-        lo, hi = 0.0, dt_guess
-        f_lo = -1.0
-        f_hi = ratio(hi)
-        grow = 0
-        while f_hi < 0:
-            lo, f_lo = hi, f_hi
-            hi *= 4.0
-            grow += 1
-            if grow > 25:
-                raise slv.SolveError(f"no Δt brackets K_e = K_IC (K_e/K_IC = {f_hi + 1:.3g} at Δt = {hi:.3g} s)",
-                                     0, [])
-            f_hi = ratio(hi)
-        if lo == 0.0 and f_hi > self.dt_tol:
-            # the guess overshoots: shrink until the ratio drops below 1
-            while f_hi > 0 and hi > 1e-12 * dt_guess:
-                lo_try = hi / 4.0
-                f_try = ratio(lo_try)
-                if f_try < 0:
-                    lo, f_lo = lo_try, f_try
-                    break
-                hi, f_hi = lo_try, f_try
-        if not trials:
-            last = failures[-1] if failures else {"dt": hi, "error": "none", "residuals": []}
-            raise slv.SolveError(f"{len(failures)} Newton failures in the Δt search, none converged (last at Δt = "
-                                 f"{last['dt']:.4g} s: {last['error']})", 0, last["residuals"])
+        # 1. a first converged trial: the guess, cut by 4 until Newton converges
+        dt, f = dt_guess, ratio(dt_guess)
+        while f is None:
+            dt /= 4.0
+            if dt < 1e-12 * dt_guess:
+                raise no_step("no trial Δt converged")
+            f = ratio(dt)
+        lo, hi = (dt, None) if f < 0 else (None, dt)
+        f_lo = f_hi = f
+        # 2. the bracket: ×4 (÷4) from the converged end; a trial that fails even with
+        #    continuation is retried nearer to it
+        factor, n = 4.0, 0
+        while lo is None or hi is None:
+            if lo is None and previous is not None and hi <= SUPERCRITICAL * dt_guess:
+                break  # K_e > K_IC already as Δt → 0: the tip grows at once (accepted below)
+            n += 1
+            if n > 30:
+                end = (f"K_e/K_IC = {f_lo + 1:.3g} at Δt = {lo:.3g} s" if hi is None
+                       else f"K_e/K_IC = {f_hi + 1:.3g} at Δt = {hi:.3g} s")
+                raise no_step(f"no Δt brackets K_e = K_IC ({end})")
+            dt = lo * factor if hi is None else hi / factor
+            f = ratio(dt)
+            if f is None:
+                factor = np.sqrt(factor)
+                if factor < 1.01:
+                    raise no_step("the Δt bracket cannot be extended")
+            elif f < 0:
+                lo, f_lo = dt, f
+            else:
+                hi, f_hi = dt, f
+        # 3. Illinois (regula falsi) on Δt
         it = 0
         best = min(trials, key=lambda r: abs(r["ratio"] - 1.0))
-        while abs(best["ratio"] - 1.0) > self.dt_tol and it < 40:
-            # Illinois (regula falsi) on Δt
+        supercritical = lo is None
+        if supercritical:
+            best = min(trials, key=lambda r: r["dt"])
+        while not supercritical and abs(best["ratio"] - 1.0) > self.dt_tol and it < 40:
             dt = hi - f_hi * (hi - lo) / (f_hi - f_lo) if f_hi != f_lo else 0.5 * (lo + hi)
             if not (lo < dt < hi):
                 dt = 0.5 * (lo + hi)
             f = ratio(dt)
+            if f is None:
+                f = ratio(0.5 * (lo + hi))
+                if f is None:
+                    raise no_step(f"Newton fails inside the bracket [{lo:.4g}, {hi:.4g}] s")
+                dt = trials[-1]["dt"]
             if f > 0:
                 hi, f_hi = dt, f
                 f_lo *= 0.5
@@ -329,7 +376,7 @@ class HydraulicModel:
                 f_hi *= 0.5
             best = min(trials, key=lambda r: abs(r["ratio"] - 1.0))
             it += 1
-        if abs(best["ratio"] - 1.0) > self.dt_tol:
+        if not supercritical and abs(best["ratio"] - 1.0) > self.dt_tol:
             raise slv.SolveError(f"Δt search did not reach K_e = K_IC within {self.dt_tol:.0%} "
                                  f"(best K_e/K_IC = {best['ratio']:.4f})", 0, [])
         # re-solve at the best Δt if it is not the last trial (fields must match)
@@ -338,8 +385,9 @@ class HydraulicModel:
             best = trials[-1]
         samples = self.opening_samples(es, state.w)
         volume = float(samples[1].sum())
-        w_inj = self.aperture_at(samples, 0.0)
+        w_inj = float(self.aperture_at(samples, 0.0))
         return {"state": state, "es": es, "dt": best["dt"], "sifs": best["sifs"], "ratio": best["ratio"],
+                "supercritical": supercritical, "fluid_sigma": self.sigma(es, es.fluid.node_x(self.k)),
                 "trials": len(trials) + len(failures), "failures": failures,
                 "newton": [t["newton"] for t in trials], "leaked": best["leaked"],
                 "samples": samples, "volume": volume, "p_inj": self.injection_pressure(es, pb.x), "w_inj": w_inj,
@@ -356,11 +404,11 @@ def propagate(hm: HydraulicModel, geo: enr.Geometry, obstacles: prop.Obstacles, 
     fs = FluidState()
     fs.fronts = {e: [(0.0, s)] for e, s in hm.fronts(hm.space(geo)).items()}
     crack = geo.cracks[hm.k]
-    dt, out = dt0, []
+    dt, out, previous = dt0, [], None
     for step in range(steps + 1):
         ends = [e for e, flag in ((0, crack.tip_start), (1, crack.tip_end)) if flag]
         active = [crack.state[e] == "active" for e in ends]
-        rec = hm.step(geo, fs, dt, active)
+        rec = hm.step(geo, fs, dt, active, previous)
         dt = rec["dt"]
         fs.t += dt
         fs.injected += hm.fluid.Q_inj * dt
@@ -391,6 +439,7 @@ def propagate(hm: HydraulicModel, geo: enr.Geometry, obstacles: prop.Obstacles, 
             prop.grow(geo, tip, q, event, j)
         for e, s in hm.fronts(rec["es"]).items():
             fs.fronts[e].append((fs.t, s))
+        previous = (rec["es"], rec["state"].problem.x.copy(), rec["fluid_sigma"])
         rec["state"].problem.destroy()
         if not any(crack.state[e] == "active" for e in (0, 1)):
             break

@@ -598,3 +598,25 @@ def test_crack_next_to_cavity_solves():
     assert near["KI"] < 3 * near0["KI"]
     for t in s:
         assert abs(t["KII"]) < 2e-2 * t["KI"]  # symmetric about the crack line
+
+
+def test_transfer_keeps_standard_and_heaviside_dofs(centre):
+    """The initial guess carried to the space of a grown crack: standard dofs and the
+    Heaviside dofs of nodes enriched on both spaces are copied, tip dofs start at 0."""
+    md, bg, crack, es = centre
+    grown = Crack(CENTRE)
+    grown.advance(-1, np.array([0.83, 0.029]))
+    es2 = enr.EnrichedSpace(bg, enr.Geometry([grown]))
+    x_old = es.P.createVecRight()
+    x_old.array[:] = np.random.default_rng(1).standard_normal(len(x_old.array))
+    x = es2.P.createVecRight()
+    es2.transfer(es, x_old, x)
+    nb = 2 * bg.imap.size_local
+    assert np.array_equal(x.array[:nb], x_old.array[:nb])
+    old_h, new_h = _enriched_columns(es, "heaviside"), _enriched_columns(es2, "heaviside")
+    common = sorted(set(old_h) & set(new_h))
+    assert len(common) > 10 and len(set(new_h) - set(old_h)) > 0
+    assert all(x.array[new_h[key]] == x_old.array[old_h[key]] for key in common)
+    assert all(x.array[c] == 0.0 for key, c in new_h.items() if key not in old_h)
+    for li in range(4):
+        assert all(x.array[c] == 0.0 for c in _enriched_columns(es2, "tip", li).values())
