@@ -304,10 +304,9 @@ def main(argv=None) -> dict:
     io.write_json(args.out / "summary.json", summary, comm)
 
     if status != "completed":
-        known = (f"Convergence in the viscosity regime (K_m = {Km:.2g}) is a known open problem of the "
-                 "coupled Newton solver." if args.regime == "viscosity" else
-                 f"The toughness regime (K_m = {Km:.2g}) is expected to converge: this is not the "
-                 "known viscosity-regime problem.")
+        known = (f"In the viscosity regime (K_m = {Km:.2g}) the Δt search is still fragile on coarse "
+                 "meshes (see README, status)." if args.regime == "viscosity" else
+                 f"The toughness regime (K_m = {Km:.2g}) is expected to converge: please report this.")
         say(f"\nFAILED after {len(rows)} step(s) of {args.steps + 1}: the coupled solve failed ({error}).\n"
             f"{known} " + (f"The steps computed so far are in {csv_path}; see also " if rows else "See ")
             + f"{args.out / 'summary.json'}.",
