@@ -336,9 +336,6 @@ def _hydraulic_model(case, setup: Setup):
     if p.control != "toughness":
         raise RunError(f"propagation.control = {p.control!r} is not available yet; use 'toughness' "
                        "(the time increment of each step is found so that max K_e/K_IC = 1)")
-    if case.wellbore() is not None:
-        raise RunError("mesh.generator: fractures fed from a meshed wellbore hole (Section 4.1/4.2) are not "
-                       "available yet; use a mesh without a hole and an injection point on the crack")
     inj = np.asarray(case.injection_point(), float)
     geo = setup.geometry
     on = [k for k, c in enumerate(geo.cracks) if c.kind == "HF" and abs(c.signed_distance(inj[None])[0]) < 1e-9]

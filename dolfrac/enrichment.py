@@ -371,14 +371,17 @@ class EnrichedSpace:
     def __init__(self, bg: Background, geo: Geometry, registry: list | None = None,
                  opts: cut.CutOptions | None = None, quadrature_degree: int = 8,
                  tip_radius_factor: float = 2.0, pressure: bool = False,
-                 fluid_points: list[tuple[int, np.ndarray]] = (), pressure_scale: float = 1.0):
+                 fluid_points: list[tuple[int, np.ndarray]] = (), pressure_scale: float = 1.0,
+                 holes=()):
         """``pressure``: add the fluid pressure of the HF cracks (``fluid.FluidNetwork``)
         as a last component of W and a last block of the unknowns; ``fluid_points``:
         (crack, point) pairs that must be fluid nodes (injection points);
-        ``pressure_scale`` S (Pa): the pressure unknowns are p/S (see ``pressure``)."""
+        ``pressure_scale`` S (Pa): the pressure unknowns are p/S (see ``pressure``);
+        ``holes``: (centre, radius) of meshed wellbores (``fluid.FluidNetwork``)."""
         self.bg, self.geo = bg, geo
         self.with_pressure = pressure
         self.pressure_scale = float(pressure_scale)
+        self.holes = list(holes)
         self.fluid_points = [(k, np.asarray(p, float)) for k, p in fluid_points]
         self.registry = REGISTRY if registry is None else registry
         self.opts = opts or cut.CutOptions()
@@ -645,7 +648,8 @@ class EnrichedSpace:
             extra = {}
             for k, p in self.fluid_points:
                 extra.setdefault(k, []).append(float(arc_length(self.geo.cracks[k], p[None])[0]))
-            self.fluid = FluidNetwork(self.comm, self.geo.cracks, hf, fv, wx, primary, len(wx), self.bg.hmin, extra)
+            self.fluid = FluidNetwork(self.comm, self.geo.cracks, hf, fv, wx, primary, len(wx), self.bg.hmin, extra,
+                                      self.holes)
             blocks.append((self.fluid.imap, 1))
         self.columns = BlockLayout(blocks)
 

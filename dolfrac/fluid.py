@@ -36,21 +36,24 @@ def arc_length(crack: Crack, x: np.ndarray) -> np.ndarray:
 class FluidNetwork:
     """Fluid nodes of every HF crack of an ``EnrichedSpace`` (built by it).
 
-    ``s[k]``: sorted arc lengths of the nodes of crack k; ``offset[k]``: first fluid
-    dof of crack k; ``imap``: the fluid dof IndexMap (rank 0 owns all);
-    ``rows``: (W dof, fluid dof, weight) triplets of the pressure rows of P.
+    ``s[k]``: sorted arc lengths of the nodes of crack k; ``dof[k]``: the fluid dof
+    of each node (nodes inside one meshed hole share one: the lumped wellbore
+    pressure, which connects the wings on either side); ``offset[k]``: first fluid dof
+    of crack k; ``imap``: the fluid dof IndexMap (rank 0 owns all); ``rows``: (W dof,
+    fluid dof, weight) triplets of the pressure rows of P.
     """
 
     def __init__(self, comm, cracks: list[Crack], hf: list[int], facet_vertices: dict[int, np.ndarray],
                  vertex_x: np.ndarray, primary: dict[int, np.ndarray], n_vertices: int, h: float,
-                 extra_s: dict[int, list[float]] | None = None):
+                 extra_s: dict[int, list[float]] | None = None, holes=()):
         """``facet_vertices[k]``: W dofs of the crack-k facet vertices; ``primary[k]``:
         boolean per entry of it, True where the vertex is a crossing with a background
         edge (or a polyline vertex); the other crack vertices (sub-cell refinement
-        points) get the pressure interpolated linearly in s between fluid nodes."""
+        points) get the pressure interpolated linearly in s between fluid nodes.
+        ``holes``: (centre, radius) of meshed wellbores the cracks run through."""
         self.cracks, self.hf = cracks, hf
         tol = 1e-9 * h
-        self.s, self.offset = {}, {}
+        self.s, self.offset, self.dof = {}, {}, {}
         self.rows: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (W dof, fluid dof, weight)
         n = 0
         for k in hf:
@@ -62,14 +65,21 @@ class FluidNetwork:
             keep = np.concatenate([[True], np.diff(allv) > tol]) if len(allv) else np.empty(0, bool)
             nodes = allv[keep]
             self.s[k], self.offset[k] = nodes, n
+            x = point_at(cracks[k], nodes)
+            hole = np.full(len(nodes), -1)
+            for i, (c, r) in enumerate(holes):
+                hole[np.hypot(x[:, 0] - c[0], x[:, 1] - c[1]) <= r * (1 + 1e-6)] = i
+            new = np.concatenate([[True], (hole[1:] < 0) | (hole[1:] != hole[:-1])])
+            local = np.cumsum(new) - 1
+            self.dof[k] = n + local
             if len(v):
                 j = np.clip(np.searchsorted(nodes, sv) - 1, 0, len(nodes) - 2)
                 t = np.clip((sv - nodes[j]) / (nodes[j + 1] - nodes[j]), 0.0, 1.0)
                 t[np.abs(t) < 1e-12] = 0.0
                 t[np.abs(1 - t) < 1e-12] = 1.0
-                self.rows.append((v, n + j, 1.0 - t))
-                self.rows.append((v, n + j + 1, t))
-            n += len(nodes)
+                self.rows.append((v, self.dof[k][j], 1.0 - t))
+                self.rows.append((v, self.dof[k][j + 1], t))
+            n += int(local[-1]) + 1 if len(nodes) else 0
         self.n = n
         used = np.unique(np.concatenate([r[1][r[2] != 0] for r in self.rows])) if self.rows else np.empty(0, int)
         if comm.rank == 0:
@@ -79,6 +89,14 @@ class FluidNetwork:
             self.imap = common.IndexMap(comm, 0, used.astype(np.int64), np.zeros(len(used), np.int32), 8411)
             self.local = -np.ones(n, dtype=np.int64)
             self.local[used] = np.arange(len(used))
+
+    def to_dofs(self, k: int, node_values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(fluid dofs, values) of per-node values of crack k, summed over the nodes
+        that share a dof."""
+        dofs, inv = np.unique(self.dof[k], return_inverse=True)
+        out = np.zeros(len(dofs))
+        np.add.at(out, inv, node_values)
+        return dofs, out
 
     def node_x(self, k: int) -> np.ndarray:
         """Coordinates (n, 2) of the fluid nodes of crack k."""

@@ -39,6 +39,14 @@ SUPERCRITICAL = 1e-3  # after the first step, K_e > K_IC at Δt ≤ this × the 
 # that is not symmetric grows at once)
 
 
+def fluid_driven_sif(KI, KII):
+    """K_e of Eq. (17) for a fluid-driven tip, 0 where K_I ≤ 0: a tip whose faces
+    are pressed together (under the in-situ stress, before the fluid opens it) does
+    not grow as a hydraulic fracture."""
+    KI = np.asarray(KI, float)
+    return np.where(KI > 0, prop.equivalent_sif(np.maximum(KI, 0.0), KII), 0.0)
+
+
 @dataclass(frozen=True)
 class Fluid:
     """Newtonian fluid: viscosity μ (Pa·s), injection rate Q_inj (m²/s, into the
@@ -85,17 +93,22 @@ class HydraulicModel:
 
     ``penalty`` k_N (Pa/m) of the face contact (default 100 E'/h_min);
     ``residual_aperture`` w_r (m) of closed walls in the flow law
-    (``lubrication.hydraulic_aperture``); ``dt_tol``: |K_e/K_IC − 1| accepted.
+    (``lubrication.hydraulic_aperture``); ``stabilization`` β of the pressure
+    stabilisation β h³/E' (``lubrication.fluid_terms``); ``dt_tol``: |K_e/K_IC − 1|
+    accepted.
     """
 
     def __init__(self, elastic: ElasticModel, fluid: Fluid, crack: int, injection, penalty: float | None = None,
                  law=cubic_law, dt_tol: float = 0.01, options: dict | None = None,
-                 residual_aperture: float = 1e-7):
+                 residual_aperture: float = 1e-7, stabilization: float = 10.0):
         self.el, self.fluid, self.k, self.injection = elastic, fluid, crack, np.asarray(injection, float)
         self.law, self.dt_tol = law, dt_tol
         if residual_aperture <= 0:
             raise ValueError(f"residual_aperture: must be > 0 (got {residual_aperture})")
         self.residual_aperture = float(residual_aperture)
+        if stabilization < 0:
+            raise ValueError(f"stabilization: must be >= 0 (got {stabilization})")
+        self.stabilization = float(stabilization)
         mat = elastic.material
         self.penalty = penalty if penalty is not None else 100.0 * mat.E_prime / elastic.bg.hmin
         # plain Newton (the paper's); with the pressure scaled (``EnrichedSpace.pressure``)
@@ -110,7 +123,8 @@ class HydraulicModel:
         m = self.el
         return enr.EnrichedSpace(m.bg, geo, opts=m.cut_options, quadrature_degree=m.quadrature_degree,
                                  tip_radius_factor=m.tip_radius_factor, pressure=True,
-                                 fluid_points=[(self.k, self.injection)], pressure_scale=m.material.E_prime)
+                                 fluid_points=[(self.k, self.injection)], pressure_scale=m.material.E_prime,
+                                 holes=m.md.holes)
 
     def problem(self, es: enr.EnrichedSpace):
         """The coupled problem on ``es`` (Δt a Constant): (problem, dt constant, state)."""
@@ -121,11 +135,31 @@ class HydraulicModel:
         self.w_res = fem.Constant(cm, self.residual_aperture)
         _, _, dS = el.cut_measures(es)
         F_cut = F_cut + fluid_terms(es, w, ufl.TestFunction(es.W), dS, dt, fem.Constant(cm, self.fluid.mu),
-                                    fem.Constant(cm, self.penalty), self.law, self.w_res)
+                                    fem.Constant(cm, self.penalty), self.law, self.w_res,
+                                    stab=fem.Constant(cm, self.stabilization * m.bg.hmin**3 / m.material.E_prime))
         pb = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, slv.dirichlet_dofs(es, m.constrained_nodes),
                                  prefix=m.prefix + "hf_", options={**self.options, **m.petsc_options})
         pb.rhs_extra = pb.x.duplicate()
+        self._wellbore_wall(es, pb)
         return pb, dt, State(es, u_bg, w, pb, m.sigma_bg, sigma_cut)
+
+    def _wellbore_wall(self, es, pb) -> None:
+        """A meshed wellbore the HF runs through: its wall carries the wellbore
+        pressure p_w (the lumped fluid dof at the injection point, see
+        ``fluid.FluidNetwork``): F += p_w ∫_wall n·δu ds (traction −p_w n)."""
+        wall = self.el.md.boundary_ids.get("wellbore")
+        holes = self.el.md.holes
+        if wall is None or not any(np.hypot(*(self.injection - np.asarray(c))) < r for c, r in holes):
+            return
+        fl, bg = es.fluid, es.bg
+        inj = int(np.argmin(np.abs(self.sigma(es, fl.node_x(self.k)))))
+        j = es.comm.bcast(int(es.columns.global_indices(2)[fl.dof[self.k][inj]]) if es.comm.rank == 0 else 0)
+        ds_bg = ufl.Measure("ds", domain=bg.mesh, subdomain_data=es.std_facet_tags, metadata={"quadrature_degree": 2})
+        _, ds, _ = el.cut_measures(es)
+        L_bg = ufl.dot(ufl.FacetNormal(bg.mesh), ufl.TestFunction(bg.V)) * ds_bg(wall)
+        L_cut = ufl.dot(ufl.FacetNormal(es.cmesh), es.facet_displacement(ufl.TestFunction(es.W), None,
+                                                                           boundary=True)) * ds(wall)
+        pb.add_column_load(L_bg, L_cut, j, es.pressure_scale)
 
     def sigma(self, es: enr.EnrichedSpace, x: np.ndarray) -> np.ndarray:
         return arc_length(es.geo.cracks[self.k], x) - arc_length(es.geo.cracks[self.k], self.injection[None])[0]
@@ -166,8 +200,8 @@ class HydraulicModel:
         v = pb.rhs_extra
         v.zeroEntries()
         if es.comm.rank == 0:
-            cols = es.columns.global_indices(2)[: fl.n]
-            v.setValues(cols[fl.offset[k]: fl.offset[k] + len(vals)].astype(PETSc.IntType), vals)
+            dofs, vals = fl.to_dofs(k, vals)
+            v.setValues(es.columns.global_indices(2)[dofs].astype(PETSc.IntType), vals)
         v.assemble()
         return leaked
 
@@ -223,7 +257,7 @@ class HydraulicModel:
         inj = int(np.argmin(np.abs(self.sigma(es, fl.node_x(self.k)))))
         val = 0.0
         if es.comm.rank == 0:
-            val = es.pressure_scale * float(x.getValue(int(es.columns.global_indices(2)[fl.offset[self.k] + inj])))
+            val = es.pressure_scale * float(x.getValue(int(es.columns.global_indices(2)[fl.dof[self.k][inj]])))
         return es.comm.bcast(val, root=0)
 
     # -- the time control -----------------------------------------------------------
@@ -237,11 +271,9 @@ class HydraulicModel:
             es.transfer(old, x_old, pb.x)
             if es.comm.rank == 0:
                 fo, fn = old.fluid, es.fluid
-                p_old = x_old.getValues(old.columns.global_indices(2)[fo.offset[self.k]: fo.offset[self.k]
-                                                                      + len(sigma_old)].astype(PETSc.IntType))
+                p_old = x_old.getValues(old.columns.global_indices(2)[fo.dof[self.k]].astype(PETSc.IntType))
                 p = np.interp(self.sigma(es, fn.node_x(self.k)), sigma_old, p_old)
-                pb.x.setValues(es.columns.global_indices(2)[fn.offset[self.k]: fn.offset[self.k]
-                                                            + len(p)].astype(PETSc.IntType), p)
+                pb.x.setValues(es.columns.global_indices(2)[fn.dof[self.k]].astype(PETSc.IntType), p)
             pb.x.assemble()
             try:
                 pb.solve()
@@ -301,7 +333,7 @@ class HydraulicModel:
             sifs = self.el.sifs(state)
             KI = np.array([s["KI"] for s in sifs])
             KII = np.array([s["KII"] for s in sifs])
-            Ke = prop.equivalent_sif(KI, KII)
+            Ke = fluid_driven_sif(KI, KII)
             r = float(np.max(np.where(active, Ke, -np.inf)) / K_IC) if any(active) else 0.0
             trials.append({"dt": dt, "ratio": r, "newton": pb.snes.getIterationNumber(), "leaked": leaked,
                            "sifs": sifs, "x": pb.x.copy()})
@@ -376,6 +408,10 @@ class HydraulicModel:
                 f_hi *= 0.5
             best = min(trials, key=lambda r: abs(r["ratio"] - 1.0))
             it += 1
+            if hi - lo <= 1e-6 * hi and abs(best["ratio"] - 1.0) > self.dt_tol:
+                # K_e jumps over K_IC: a closed tip under shear (K_II ≠ 0) opens at Δt = hi
+                supercritical = True
+                best = next(t for t in trials if t["dt"] == hi)
         if not supercritical and abs(best["ratio"] - 1.0) > self.dt_tol:
             raise slv.SolveError(f"Δt search did not reach K_e = K_IC within {self.dt_tol:.0%} "
                                  f"(best K_e/K_IC = {best['ratio']:.4f})", 0, [])
@@ -430,7 +466,7 @@ def propagate(hm: HydraulicModel, geo: enr.Geometry, obstacles: prop.Obstacles, 
         for t, s in enumerate(rec["sifs"]):
             tip = tips[t]
             e = 0 if tip.end == 0 else 1
-            Ke = float(prop.equivalent_sif(s["KI"], s["KII"]))
+            Ke = float(fluid_driven_sif(s["KI"], s["KII"]))
             if crack.state[e] != "active" or Ke < (1 - 1e-2) * K_IC:
                 continue
             alpha = float(prop.kink_angle(s["KI"], s["KII"]))

@@ -89,6 +89,7 @@ class EnrichedProblem:
         set_options(prefix, opts)
         self.linear = linear
         self.rhs_extra: PETSc.Vec | None = None  # a constant added to F (fluid sources)
+        self.column_loads: list[tuple[int, PETSc.Vec, float]] = []  # (j, b, scale): F += scale·U_j·b
         self.K = None
         self._assemble_K(self.x)
         self.pinned = self._with_void_dofs(np.asarray(pinned, dtype=PETSc.IntType))
@@ -113,8 +114,9 @@ class EnrichedProblem:
         self.u_bg.x.scatter_forward()
         self.w.x.scatter_forward()
 
-    def _assemble_r(self) -> None:
-        for b, F in zip(self.b, self.F):
+    def _assemble_r(self, forms=None) -> None:
+        """self._r ← [b_bg; b_cut] of the residual forms (or of other linear forms)."""
+        for b, F in zip(self.b, forms or self.F):
             with b.localForm() as loc:
                 loc.set(0.0)
             fpetsc.assemble_vector(b, F)
@@ -122,6 +124,27 @@ class EnrichedProblem:
         r = self._r.array
         r[: self.nb] = self.b[0].array_r[: self.nb]
         r[self.nb:] = self.b[1].array_r[: self.nw]
+
+    def add_column_load(self, L_bg, L_cut, column: int, scale: float = 1.0) -> None:
+        """A load proportional to one unknown: F += scale·U_j·Pᵀ[b_bg; b_cut], b the
+        linear forms L_bg (test: bg.V) and L_cut (test: es.W), with its Jacobian
+        column. E.g. the wellbore pressure (a fluid dof) on the meshed wellbore wall."""
+        self._assemble_r([fem.form(L_bg), fem.form(L_cut)])
+        b = self.P.createVecRight()
+        self.P.multTranspose(self._r, b)
+        r0 = b.getOwnershipRange()[0]
+        b.array[self.pinned - r0] = 0.0
+        self.column_loads.append((int(column), b, float(scale)))
+        if self.K is self.Kp:  # K gets the extra column: its own pattern, Kp keeps PtAP's
+            self.K = self.Kp.duplicate(copy=False)
+            self.K.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
+            self.snes.setJacobian(self._J, self.K)
+        self._assemble_K(self.x)
+        self._apply_pins(self.K)
+
+    def _column_value(self, x: PETSc.Vec, j: int) -> float:
+        lo, hi = x.getOwnershipRange()
+        return self.es.comm.allreduce(float(x.array_r[j - lo]) if lo <= j < hi else 0.0, op=MPI.SUM)
 
     def _assemble_K(self, x: PETSc.Vec) -> None:
         t0 = time.perf_counter()
@@ -131,10 +154,13 @@ class EnrichedProblem:
         self.A.assemble()
         t1 = time.perf_counter()
         if self.K is None:
-            self.K = self.A.PtAP(self.P)
+            self.Kp = self.K = self.A.PtAP(self.P)
             self.K.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
         else:
-            self.A.PtAP(self.P, result=self.K)
+            self.A.PtAP(self.P, result=self.Kp)
+        if self.K is not self.Kp:
+            self.K.zeroEntries()
+            self.K.axpy(1.0, self.Kp, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
         self.timings["assembly"] += t1 - t0
         self.timings["PtAP"] += time.perf_counter() - t1
 
@@ -151,6 +177,13 @@ class EnrichedProblem:
 
     def _apply_pins(self, K: PETSc.Mat) -> None:
         K.zeroRowsColumns(self.pinned, diag=1.0)
+        for j, b, scale in self.column_loads:
+            lo = b.getOwnershipRange()[0]
+            rows = np.nonzero(b.array_r)[0]
+            K.setValues((rows + lo).astype(PETSc.IntType), [j], scale * b.array_r[rows][:, None],
+                        addv=PETSc.InsertMode.ADD_VALUES)
+        if self.column_loads:
+            K.assemble()
 
     # -- SNES callbacks ---------------------------------------------------------
     def _F(self, snes, x, f):
@@ -159,6 +192,8 @@ class EnrichedProblem:
         self.P.multTranspose(self._r, f)
         if self.rhs_extra is not None:
             f.axpy(1.0, self.rhs_extra)
+        for j, b, scale in self.column_loads:
+            f.axpy(scale * self._column_value(x, j), b)
         r0 = f.getOwnershipRange()[0]
         xi = x.array_r[self.pinned - r0]
         fa = f.array
@@ -190,7 +225,7 @@ class EnrichedProblem:
         return self.x
 
     def destroy(self):
-        for o in (self.snes, self.A, self.K, self.x, self._y, self._r, self.f, *self.b):
+        for o in (self.snes, self.A, self.K, *([self.Kp] if self.Kp is not self.K else []), self.x, self._y, self._r, self.f, *self.b):
             if o is not None:
                 o.destroy()
 

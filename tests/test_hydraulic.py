@@ -62,3 +62,55 @@ def test_unsupported_controls_name_the_field(tmp_path):
     bad = bad.model_copy(update={"fluid": bad.fluid.model_copy(update={"injection_point": (0.0, 1.0)})})
     with pytest.raises(driver.RunError, match="fluid.injection_point"):
         driver.run_case(bad, Path(tmp_path) / "b", progress=False)
+
+
+def _wellbore_case(name):
+    """A short HF through a meshed wellbore (r = 0.1 m): the fluid enters the hole."""
+    return parse_case({
+        "case": {"name": name, "kind": "hydraulic"},
+        "mesh": {"generator": "plate_with_hole", "params": {
+            "width": 8.0, "height": 8.0, "h": 0.5, "hole_radius": 0.1,
+            "refine": [{"segment": [[-1.0, 0.0], [1.0, 0.0]], "h": 0.05, "width": 0.5}]}},
+        "material": {"E_GPa": 30.0, "nu": 0.2, "K_IC_MPa_sqrtm": 2.0},
+        "insitu": {"sigma_H_MPa": 5.0, "sigma_h_MPa": 4.0},
+        "bc": [{"type": "point_fixed", "point": [-4.0, -4.0]},
+               {"type": "point_roller_y", "point": [4.0, -4.0]}],
+        "crack": [{"points": [[-0.4, 0.0], [0.4, 0.0]]}],
+        "fluid": {"mu": 1e-5, "Q_inj": 1e-4},
+        "propagation": {"increment": 0.1, "max_steps": 1},
+    })
+
+
+def test_wellbore_nodes_share_one_pressure_dof():
+    """The fluid nodes of the crack inside a meshed hole (its wall crossings and the
+    injection point at the centre) are one dof: the wellbore pressure."""
+    from mpi4py import MPI
+
+    import numpy as np
+
+    from dolfrac import enrichment as enr
+    from dolfrac import meshing
+    from dolfrac.levelset import Crack
+
+    c = _wellbore_case("w").mesh.params
+    md = meshing.build("plate_with_hole", comm=MPI.COMM_SELF, **c)
+    es = enr.EnrichedSpace(enr.Background(md.mesh, md.facet_tags), enr.Geometry([Crack([[-0.4, 0.0], [0.4, 0.0]])]),
+                           pressure=True, fluid_points=[(0, np.zeros(2))], holes=md.holes)
+    fl = es.fluid
+    inside = np.hypot(*fl.node_x(0).T) <= 0.1 * (1 + 1e-6)
+    assert inside.sum() == 3  # the two wall crossings and the centre
+    assert len(set(fl.dof[0][inside])) == 1
+    assert fl.n == len(fl.s[0]) - 2
+
+
+def test_wellbore_fed_fracture_grows_both_wings(tmp_path):
+    """Fluid pumped into the wellbore opens both wings: they grow alike, the
+    wellbore pressure exceeds σ_h, and the volume balance is exact."""
+    s = driver.run_case(_wellbore_case("wellbore"), tmp_path, progress=False)
+    assert s["status"] == "completed" and s["max_volume_balance_error"] < 1e-9
+    rows = (tmp_path / "pressure.csv").read_text().splitlines()
+    head = rows[0].split(",")
+    last = dict(zip(head, rows[-1].split(",")))
+    assert float(last["p_inj"]) > 4e6
+    tips = [t["position"] for t in s["tips"]]
+    assert abs(abs(tips[0][0]) - abs(tips[1][0])) < 0.02 and min(abs(tips[0][0]), abs(tips[1][0])) > 0.45

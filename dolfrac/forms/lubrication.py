@@ -53,16 +53,22 @@ def hydraulic_aperture(w, w_res, w_eps):
     return (positive_part(w, w_eps) ** 3 + w_res**3) ** (1.0 / 3.0)
 
 
-def fluid_terms(es, w, z, dS, dt, mu, penalty, law: Callable = cubic_law, w_res=0.0, w_eps=1e-12):
+def fluid_terms(es, w, z, dS, dt, mu, penalty, law: Callable = cubic_law, w_res=0.0, w_eps=1e-12,
+                stab=0.0):
     """Residual terms of the coupled problem on the HF faces: the lubrication of
     Eq. (6) (test: pressure component of z) and the face load of Eq. (5) (test: the
     displacement of z): −∫ (p + k_N max(−w, 0)) [[δu]]·n dΓ. The conductivity is
     ``law`` of the ``hydraulic_aperture`` (residual aperture ``w_res``, m; ``w_eps``,
-    m, smooths max(w, 0))."""
+    m, smooths max(w, 0)). ``stab`` (m³/Pa) adds ∫ stab ∂q/∂s ∂p/∂s, a pressure-Laplacian
+    stabilisation (β h³/E′, as for equal-order mixed problems): where the faces are
+    closed the pressure is the multiplier of w = w_n and, unstabilised, oscillates from
+    node to node (the fluid nodes are as dense as the aperture dofs). It moves no volume
+    overall (the hats sum to 1) and is ~β·h³·12μ/(E′Δt w³) of the physical flux where
+    the crack is open."""
     n = ufl.FacetNormal(es.cmesh)
     p, q = es.pressure(w), es.pressure(z)
     aperture = opening(es.jump(w), n("+"))
-    lub = (q("+") * aperture + dt * law(hydraulic_aperture(aperture, w_res, w_eps), mu)
+    lub = (q("+") * aperture + (dt * law(hydraulic_aperture(aperture, w_res, w_eps), mu) + stab)
            * tangential_derivative(q, n("+")) * tangential_derivative(p, n("+")))
     load = -(p("+") + penalty * ufl.max_value(-aperture, 0.0)) * opening(es.jump(z), n("+"))
     return (lub + load) * dS(enr.HF_FACE)
