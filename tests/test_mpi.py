@@ -104,3 +104,37 @@ def test_cli_stdout_is_json_lines_only(mpi_run):
     bad = [ln for ln in lines if not ln.lstrip().startswith("{")]
     assert not bad, f"non-JSON lines on stdout: {bad[:5]}"
     assert len(lines) == len(mpi_run["rows"])
+
+
+WELLBORE = """
+import json, sys
+import dolfrac
+from dolfrac import driver
+from dolfrac.case import parse_case
+driver.run_case(parse_case(json.load(open(sys.argv[1]))), sys.argv[2], progress=False)
+"""
+
+
+def test_wellbore_hydraulic_run_is_rank_independent(tmp_path):
+    """The fluid-driven run from a meshed wellbore (fluid dofs on rank 0, the wall
+    load column, the Δt search) gives the serial pressure history on 2 ranks."""
+    if MPI.COMM_WORLD.size > 1 or not MPIEXEC.exists():
+        pytest.skip("launches its own mpiexec")
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_hydraulic import _wellbore_case
+
+    case = _wellbore_case("wellbore_mpi")
+    case = case.model_copy(update={"propagation": case.propagation.model_copy(update={"max_steps": 2})})
+    (tmp_path / "case.json").write_text(json.dumps(case.model_dump(mode="json")))
+    rows = {}
+    for n in (1, 2):
+        out = tmp_path / f"n{n}"
+        proc = _run([str(MPIEXEC), "-n", str(n), sys.executable, "-c", WELLBORE, str(tmp_path / "case.json"),
+                     str(out)])
+        assert proc.returncode == 0, proc.stderr[-4000:]
+        lines = (out / "pressure.csv").read_text().splitlines()
+        rows[n] = [dict(zip(lines[0].split(","), map(float, ln.split(",")))) for ln in lines[1:]]
+    assert len(rows[1]) == len(rows[2]) == 3
+    for a, b in zip(rows[1], rows[2]):
+        for k in ("t", "p_inj", "w_inj", "stored"):
+            assert b[k] == pytest.approx(a[k], rel=1e-8), k
