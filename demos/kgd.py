@@ -79,13 +79,11 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from dolfrac import analytic, io, meshing, plot
+from dolfrac import analytic, io, plot, verification
 from dolfrac import enrichment as enr
 from dolfrac import propagation as prop
-from dolfrac.forms.elasticity import Loads, Material, cut_measures, opening
-from dolfrac.hydraulic import Fluid, HydraulicModel, propagate
-from dolfrac.levelset import Crack
-from dolfrac.mechanics import Constraint, ElasticModel
+from dolfrac.forms.elasticity import cut_measures, opening
+from dolfrac.hydraulic import propagate
 from dolfrac.solver import SolveError
 
 # ## Parameters
@@ -94,7 +92,7 @@ from dolfrac.solver import SolveError
 # the verification case ``kgd-k`` (``dolfrac.verification.kgd_k``): K_m ≈ 8. The
 # viscosity regime lowers the toughness ten times and raises μ (×1000) and Q0 (×10):
 # K_m ≈ 0.08.
-E, NU = 30e9, 0.2
+E, NU = verification.E, verification.NU  # 30 GPa, 0.2: the rock of the verification cases
 REGIMES = {
     "toughness": {"K_IC": 2e6, "mu": 1e-5, "Q0": 1e-4,
                   "tolerance": {"l": 0.03, "w(0)": 0.03, "p_net(0)": 0.03}},
@@ -115,8 +113,8 @@ def closed_form(regime: str, t) -> dict:
 
 # ## The model
 #
-# The same set-up as ``dolfrac.verification._kgd_run``, built here so that the demo can
-# watch every step. A 20 m square meshed at h = 0.25 m, refined to ``h`` in a 1 m wide
+# The set-up of the verification cases (``dolfrac.verification.kgd_setup``), run here
+# step by step. A 20 m square meshed at h = 0.25 m, refined to ``h`` in a 1 m wide
 # band along the crack line (|x| ≤ 2 m, or further if the crack will grow beyond it).
 # The square is 20 times the initial crack and still > 6 times the final one at the
 # defaults: the finite width raises K_I by a factor ≈ √sec(πl/W) (Tada's strip formula),
@@ -127,16 +125,8 @@ def closed_form(regime: str, t) -> dict:
 
 def build(h: float, regime: str, final_half_length: float):
     c = REGIMES[regime]
-    band = max(2.0, final_half_length + 0.4)
-    md = meshing.build("plate", width=L_DOMAIN, height=L_DOMAIN, h=0.25,
-                       refine=[{"segment": [[-band, 0.0], [band, 0.0]], "h": h, "width": 1.0}])
-    half = L_DOMAIN / 2
-    elastic = ElasticModel(md, Material(E, NU, c["K_IC"]), Loads(),
-                           [Constraint((0, 1), point=(-half, -half)), Constraint((1,), point=(half, -half))])
-    # The hydraulic fracture: crack 0 of the geometry, fed at its centre (0, 0).
-    geo = enr.Geometry([Crack([[-A0, 0.0], [A0, 0.0]])])
-    hm = HydraulicModel(elastic, Fluid(c["mu"], c["Q0"], 0.0), 0, (0.0, 0.0))
-    return md, hm, geo
+    # the hydraulic fracture is crack 0 of the geometry, fed at its centre (0, 0)
+    return verification.kgd_setup(h, c["mu"], c["Q0"], c["K_IC"], band=max(2.0, final_half_length + 0.4))
 
 
 # ## One row per step

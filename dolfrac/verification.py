@@ -200,16 +200,25 @@ def kink() -> Iterator[dict]:
                    0.005, t0, absolute=True)
 
 
-def _kgd_run(h, steps, mu, Q, K_IC, C_L=0.0, increment=0.1):
-    """Bi-wing KGD from a 1 m crack fed at its centre, 20 m square, no far field."""
-    from dolfrac.hydraulic import Fluid, HydraulicModel, propagate
+def kgd_setup(h, mu, Q, K_IC, C_L=0.0, band=2.0):
+    """Bi-wing KGD: a 1 m crack along y = 0 fed at its centre, in a 20 m square
+    meshed at 0.25 m and at ``h`` in a 1 m wide band |x| ≤ ``band``, no far field,
+    rigid motion removed at the bottom corners. Returns (mesh data, HydraulicModel,
+    geometry)."""
+    from dolfrac.hydraulic import Fluid, HydraulicModel
 
     md = meshing.build("plate", width=20.0, height=20.0, h=0.25,
-                       refine=[{"segment": [[-2.0, 0.0], [2.0, 0.0]], "h": h, "width": 1.0}])
+                       refine=[{"segment": [[-band, 0.0], [band, 0.0]], "h": h, "width": 1.0}])
     model = ElasticModel(md, Material(E, NU, K_IC), Loads(),
                          [Constraint((0, 1), point=(-10.0, -10.0)), Constraint((1,), point=(10.0, -10.0))])
     geo = enr.Geometry([Crack([[-0.5, 0.0], [0.5, 0.0]])])
-    hm = HydraulicModel(model, Fluid(mu, Q, C_L), 0, (0.0, 0.0))
+    return md, HydraulicModel(model, Fluid(mu, Q, C_L), 0, (0.0, 0.0)), geo
+
+
+def _kgd_run(h, steps, mu, Q, K_IC, C_L=0.0, increment=0.1):
+    from dolfrac.hydraulic import propagate
+
+    md, hm, geo = kgd_setup(h, mu, Q, K_IC, C_L)
     return propagate(hm, geo, prop.Obstacles(md.bounds, [], []), increment, steps)
 
 
