@@ -34,6 +34,7 @@ measure of design.md §6–7 (34× for the all-fields layout, 1.2–1.5× for th
 from __future__ import annotations
 
 import json
+import resource
 import shutil
 import tempfile
 import time
@@ -389,8 +390,9 @@ STEP_PHASES = {
 
 
 def _step_case(kind: str, refine: int):
-    """The benchmark cases: the Section 3 panel (propagation) and a KGD (hydraulic),
-    at the default mesh (refine = 1) or with half the element size (refine = 2: 4×)."""
+    """The benchmark cases: the Section 3 panel (propagation) and a one-wing KGD
+    (hydraulic), at the default mesh (refine = 1) or with half the element size
+    (refine = 2: 4× the cells)."""
     from dolfrac.case import load_case, parse_case
 
     if kind == "propagation":
@@ -398,16 +400,20 @@ def _step_case(kind: str, refine: int):
         if refine > 1:
             case = case.model_copy(update={"mesh": case.mesh.model_copy(update={"params": {"h": 0.078 / refine}})})
         return case
-    h = 0.04 / refine
+    # one-wing KGD (the issue's benchmark): the left edge is the symmetry plane
+    # (u_x = 0), the fluid enters at the crack mouth; 0.5 m cells along the path and
+    # ~3,200 cells (35 steps of 0.5 m), or 0.25 m and ~12,400 cells (30 steps)
+    h, h_path, steps = (3.5, 0.5, 35) if refine == 1 else (1.65, 0.25, 30)
     return parse_case({
-        "case": {"name": f"bench_kgd_{refine}", "kind": "hydraulic"},
-        "mesh": {"generator": "plate", "params": {"width": 20.0, "height": 20.0, "h": 0.25 / refine, "refine": [
-            {"segment": [[-2.0, 0.0], [2.0, 0.0]], "h": h, "width": 1.0}]}},
+        "case": {"name": f"bench_kgd_one_wing_{refine}", "kind": "hydraulic"},
+        "mesh": {"generator": "plate", "params": {"width": 100.0, "height": 155.0, "center": [50.0, 0.0], "h": h,
+                                                   "refine": [{"segment": [[0.0, 0.0], [21.0, 0.0]], "h": h_path,
+                                                               "width": 4.0}]}},
         "material": {"E_GPa": 30.0, "nu": 0.2, "K_IC_MPa_sqrtm": 2.0},
-        "bc": [{"type": "point_fixed", "point": [-10.0, -10.0]}, {"type": "point_roller_y", "point": [10.0, -10.0]}],
-        "crack": [{"points": [[-0.5, 0.0], [0.5, 0.0]]}],
-        "fluid": {"mu": 1e-5, "Q_inj": 1e-4, "injection_point": [0.0, 0.0]},
-        "propagation": {"increment": 0.1, "max_steps": 6},
+        "bc": [{"boundary": "left", "type": "roller_x"}, {"type": "point_roller_y", "point": [100.0, -77.5]}],
+        "crack": [{"points": [[-0.1, 0.0], [2.0, 0.0]]}],
+        "fluid": {"mu": 1e-5, "Q_inj": 5e-5, "injection_point": [0.0, 0.0]},
+        "propagation": {"increment": 0.5, "max_steps": steps},
         "output": {"xdmf": False, "figure": False},
     })
 
@@ -435,7 +441,9 @@ def run_steps(propagation: bool, hydraulic: bool, json_path=None, comm=MPI.COMM_
             n = s["steps"] + 1  # solves (the last step solves the final geometry)
             ph = s["wall_time_s"]
             row = {"kind": kind, "case": case.name, "refine": refine, "steps": s["steps"], "solves": n,
-                   "wall_s": wall, "per_step_s": wall / n,
+                   "cells": s.get("cells"), "wall_s": wall, "per_step_s": wall / n,
+                   "peak_rss_MiB": comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, op=MPI.MAX)
+                   / 1024.0,
                    **{f"{k}_per_step_s": sum(ph.get(p, 0.0) for p in v) / n for k, v in STEP_PHASES.items()}}
             if kind == "hydraulic":
                 row["dt_search_per_step_s"] = ph.get("dt search", 0.0) / n
@@ -447,13 +455,15 @@ def run_steps(propagation: bool, hydraulic: bool, json_path=None, comm=MPI.COMM_
         from rich.table import Table
 
         tab = Table(title="dolfrac bench: wall time per propagation step (s)")
-        for col in ("case", "refine", "steps", "per step", "rebuild", "assembly+PtAP", "solve", "SIF", "Δt search"):
+        for col in ("case", "refine", "cells", "steps", "wall", "per step", "rebuild", "assembly+PtAP", "solve", "SIF",
+                    "Δt search", "peak RSS (MiB)"):
             tab.add_column(col, justify="right")
         for r in out["runs"]:
-            tab.add_row(r["case"], f"{r['refine']}×h⁻¹", str(r["steps"]), f"{r['per_step_s']:.3f}",
+            tab.add_row(r["case"], f"{r['refine']}×h⁻¹", str(r["cells"]), str(r["steps"]), f"{r['wall_s']:.1f}",
+                        f"{r['per_step_s']:.3f}",
                         f"{r['rebuild_per_step_s']:.3f}", f"{r['assembly+PtAP_per_step_s']:.3f}",
                         f"{r['solve_per_step_s']:.3f}", f"{r['SIF_per_step_s']:.3f}",
-                        f"{r.get('dt_search_per_step_s', 0.0):.3f}")
+                        f"{r.get('dt_search_per_step_s', 0.0):.3f}", f"{r['peak_rss_MiB']:.0f}")
         Console(stderr=True).print(tab)
         if json_path is not None:
             Path(json_path).parent.mkdir(parents=True, exist_ok=True)

@@ -179,6 +179,7 @@ def run_case(case, out_dir: Path, restart: Path | None = None, progress: bool = 
     writer = dio.FieldWriter(out_dir, model, name=f"fields_restart_{start:04d}" if restart else "fields") \
         if case.output.xdmf else _NoWriter()
     summary = {"case": case.name, "kind": case.kind, "status": "running", "steps": start,
+               "cells": setup.model.md.mesh.topology.index_map(2).size_global,
                "restart_from": start if restart else None,
                "tip_rows": _previous_rows(out_dir / "tips.csv", start) if restart else []}
     steps = setup.max_steps if case.kind == "propagation" else 0
@@ -366,6 +367,7 @@ def run_hydraulic(case, out_dir: Path, restart=None, progress: bool = True) -> d
         dio.write_json(out_dir / "case.json", case.model_dump(mode="json"))
     writer = dio.FieldWriter(out_dir, setup.model) if case.output.xdmf else _NoWriter()
     summary = {"case": case.name, "kind": case.kind, "status": "running", "steps": 0, "control": "toughness",
+               "cells": setup.model.md.mesh.topology.index_map(2).size_global,
                "injection_point": hm.injection.tolist()}
     tips_rows, p_rows = [], []
     where = {"step": 0, "t": 0.0}

@@ -245,12 +245,12 @@ class HydraulicModel:
         return tuple(np.concatenate(comm.allgather(a)) for a in (sq, wq, weights))
 
     @staticmethod
-    def aperture_at(samples, sigma):
+    def aperture_at(samples, sigma, outside: float | None = 0.0):
         """Aperture (m) at arc length(s) σ from the injection point, interpolated from
-        ``opening_samples`` (0 beyond them)."""
+        ``opening_samples``; ``outside`` beyond them (None: the nearest sample's)."""
         s, wq, weights = samples
         order = np.argsort(s)
-        return np.interp(sigma, s[order], (wq / weights)[order], left=0.0, right=0.0)
+        return np.interp(sigma, s[order], (wq / weights)[order], left=outside, right=outside)
 
     def injection_pressure(self, es: enr.EnrichedSpace, x: PETSc.Vec) -> float:
         fl = es.fluid
@@ -421,7 +421,7 @@ class HydraulicModel:
             best = trials[-1]
         samples = self.opening_samples(es, state.w)
         volume = float(samples[1].sum())
-        w_inj = float(self.aperture_at(samples, 0.0))
+        w_inj = float(self.aperture_at(samples, 0.0, outside=None))  # at a crack mouth: the first sample
         return {"state": state, "es": es, "dt": best["dt"], "sifs": best["sifs"], "ratio": best["ratio"],
                 "supercritical": supercritical, "fluid_sigma": self.sigma(es, es.fluid.node_x(self.k)),
                 "trials": len(trials) + len(failures), "failures": failures,

@@ -231,9 +231,20 @@ class EnrichedProblem:
 
 
 def dirichlet_dofs(es, nodes_by_component: list[np.ndarray]) -> np.ndarray:
-    """Global U indices of the standard dofs (owned background nodes) constrained
-    in component k (``nodes_by_component[k]``: local node indices)."""
-    cols = es.columns.global_indices(0)
+    """Global U indices of the dofs (owned background nodes) constrained in component
+    k (``nodes_by_component[k]``: local node indices): the standard dof and, where
+    the node is enriched, the enriched dofs of that component, so that u_k = 0 holds
+    along the constrained boundary also where a crack meets it (the enrichment
+    functions do not vanish there)."""
+    cols, enr_cols = es.columns.global_indices(0), es.columns.global_indices(1)
     no = es.bg.imap.size_local
-    out = [cols[2 * n[n < no] + k] for k, n in enumerate(nodes_by_component)]
+    out = []
+    for k, n in enumerate(nodes_by_component):
+        n = n[n < no]
+        out.append(cols[2 * n + k])
+        for s in es.slots:
+            first = s.dof_first[n]
+            first = first[first >= 0]
+            for li in range(s.kind.n_functions):
+                out.append(enr_cols[first + 2 * li + k])
     return np.concatenate(out).astype(PETSc.IntType) if out else np.empty(0, PETSc.IntType)
