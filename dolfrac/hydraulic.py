@@ -10,6 +10,12 @@ on the new fluid nodes computed from samples of the old aperture (the old crack 
 prefix of the new one), so injected = stored + leaked to the solver tolerance.
 Arc lengths σ are measured from the injection point (negative towards the first point
 of the polyline), so that growth at either end leaves them unchanged.
+
+The Δt search: bracket (×4 from the first converged trial), then Illinois regula falsi.
+Each trial starts from the nearest converged one (secant predictor); a Newton failure
+is approached by continuation in Δt. A K_e that jumps over K_IC (a closed tip under
+shear that opens) or is above it already as Δt → 0 (a tip that lagged a step) gives a
+supercritical step at that Δt (``supercritical`` in the record).
 """
 
 from __future__ import annotations
@@ -303,9 +309,10 @@ class HydraulicModel:
         failures = []
 
         def solve_at(dt: float, depth: int = 0) -> None:
-            """Newton at Δt from the converged trial nearest in log Δt (the first one:
-            ``_first_solve``). If Newton fails, continue in Δt: solve at the geometric midpoint between that trial
-            and Δt first (a genuine trial too), then retry, up to ``depth`` 4."""
+            """Newton at Δt from the converged trial nearest in log Δt (secant predictor
+            from the two nearest; the first solve: ``_first_solve``). If Newton fails,
+            continue in Δt: solve at the geometric midpoint between that trial and Δt
+            first (a genuine trial too), then retry, up to ``depth`` 4."""
             dtc.value = dt
             leaked = self._sources(pb, es, fs, dt)
             good = sorted(trials, key=lambda t: abs(np.log(t["dt"] / dt)))
