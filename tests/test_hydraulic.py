@@ -116,15 +116,14 @@ def test_wellbore_fed_fracture_grows_both_wings(tmp_path):
     assert abs(abs(tips[0][0]) - abs(tips[1][0])) < 0.02 and min(abs(tips[0][0]), abs(tips[1][0])) > 0.45
 
 
-@pytest.mark.xfail(strict=True, reason="known limitation: on a coarse mesh (l0/h = 5) the KGD-K pressure error "
-                                       "grows with the growth steps (p(0) +25 % after 8 steps at h = 0.1 m, "
-                                       "+6 % at h = 0.04 m) although the first step is within 1 %")
 def test_kgd_k_on_a_coarse_mesh():
+    """KGD-K with l0/h = 5 and one-element increments stays within 3 % over 8 steps:
+    the tips kink by tiny angles, and the SIF face term must not depend on that
+    (it once gave p(0) +25 %, see ``sif.SIFEvaluator.evaluate``)."""
     from dolfrac import analytic, verification
 
     rows = verification._kgd_run(0.1, 8, 1e-5, 1e-4, 2e6)
-    assert rows[0]["p_inj"] == pytest.approx(analytic.kgd_toughness(rows[0]["t"], verification.E, verification.NU,
-                                                                     2e6, 1e-4)["p0"], rel=0.03)
-    worst = max(abs(r["p_inj"] / analytic.kgd_toughness(r["t"], verification.E, verification.NU, 2e6, 1e-4)["p0"] - 1)
-                for r in rows)
-    assert worst <= 0.03
+    for r in rows:
+        ref = analytic.kgd_toughness(r["t"], verification.E, verification.NU, 2e6, 1e-4)
+        assert r["p_inj"] == pytest.approx(ref["p0"], rel=0.03)
+        assert r["length"] / 2 == pytest.approx(ref["l"], rel=0.03)

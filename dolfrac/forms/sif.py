@@ -158,8 +158,14 @@ class SIFEvaluator:
         X = es.cmesh.geometry.x[:, :2]
         nc = es.cmesh.topology.index_map(2).size_local
         cent = X[es.cmesh.geometry.dofmaps[0][:nc]].mean(axis=1)
+        # the face side of each cut cell: the sign of the crack's own signed distance,
+        # oriented like the tip normal (the tip line would misplace slivers along an
+        # earlier, slightly kinked segment)
+        crack = es.geo.cracks[tip.crack]
+        d = 1e-6 * R
+        s0 = np.sign(crack.signed_distance((tip.position + d * (tip.normal - tip.direction))[None])[0])
         self.side.x.array[self.side.function_space.dofmap.list[:nc, 0]] = np.where(
-            (cent - tip.position) @ tip.normal > 0, 1.0, -1.0)
+            s0 * crack.signed_distance(cent) > 0, 1.0, -1.0)
         self.side.x.scatter_forward()
         out = {}
         fI, fJ = self._bg("I_bg", cells), self._bg("J_bg", cells)
