@@ -642,13 +642,12 @@ class EnrichedSpace:
             primary = {}
             for k, v in self.crack_facet_vertices.items():
                 par = self.parent[v2c[v]]
-                lam = cut.barycentric(self.bg.cells_x(par), cm.geometry.x[:, :2][
-                    cm.geometry.dofmaps[0][v2c[v]]][:, :1] * 0 + wx[v2d[v]][:, None, :])[:, 0]
+                lam = cut.barycentric(self.bg.cells_x(par), wx[v2d[v]][:, None, :])[:, 0]
                 primary[k] = np.abs(lam).min(axis=1) < 1e-9
             extra = {}
             for k, p in self.fluid_points:
                 extra.setdefault(k, []).append(float(arc_length(self.geo.cracks[k], p[None])[0]))
-            self.fluid = FluidNetwork(self.comm, self.geo.cracks, hf, fv, wx, primary, len(wx), self.bg.hmin, extra,
+            self.fluid = FluidNetwork(self.comm, self.geo.cracks, hf, fv, wx, primary, self.bg.hmin, extra,
                                       self.holes)
             blocks.append((self.fluid.imap, 1))
         self.columns = BlockLayout(blocks)

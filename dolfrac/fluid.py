@@ -44,7 +44,7 @@ class FluidNetwork:
     """
 
     def __init__(self, comm, cracks: list[Crack], hf: list[int], facet_vertices: dict[int, np.ndarray],
-                 vertex_x: np.ndarray, primary: dict[int, np.ndarray], n_vertices: int, h: float,
+                 vertex_x: np.ndarray, primary: dict[int, np.ndarray], h: float,
                  extra_s: dict[int, list[float]] | None = None, holes=()):
         """``facet_vertices[k]``: W dofs of the crack-k facet vertices; ``primary[k]``:
         boolean per entry of it, True where the vertex is a crossing with a background

@@ -157,9 +157,8 @@ class HydraulicModel:
         holes = self.el.md.holes
         if wall is None or not any(np.hypot(*(self.injection - np.asarray(c))) < r for c, r in holes):
             return
-        fl, bg = es.fluid, es.bg
-        inj = int(np.argmin(np.abs(self.sigma(es, fl.node_x(self.k)))))
-        j = es.comm.bcast(int(es.columns.global_indices(2)[fl.dof[self.k][inj]]) if es.comm.rank == 0 else 0)
+        bg = es.bg
+        j = es.comm.bcast(self._injection_column(es) if es.comm.rank == 0 else 0)
         ds_bg = ufl.Measure("ds", domain=bg.mesh, subdomain_data=es.std_facet_tags, metadata={"quadrature_degree": 2})
         _, ds, _ = el.cut_measures(es)
         L_bg = ufl.dot(ufl.FacetNormal(bg.mesh), ufl.TestFunction(bg.V)) * ds_bg(wall)
@@ -167,19 +166,28 @@ class HydraulicModel:
                                                                            boundary=True)) * ds(wall)
         pb.add_column_load(L_bg, L_cut, j, es.pressure_scale)
 
-    def sigma(self, es: enr.EnrichedSpace, x: np.ndarray) -> np.ndarray:
-        return arc_length(es.geo.cracks[self.k], x) - arc_length(es.geo.cracks[self.k], self.injection[None])[0]
+    def sigma(self, geo: enr.Geometry, x: np.ndarray) -> np.ndarray:
+        """Arc length σ (m) of points x on the HF from the injection point."""
+        c = geo.cracks[self.k]
+        return arc_length(c, x) - arc_length(c, self.injection[None])[0]
 
-    def fronts(self, es: enr.EnrichedSpace) -> dict:
-        c = es.geo.cracks[self.k]
-        return {0: float(self.sigma(es, c.points[:1])[0]), 1: float(self.sigma(es, c.points[-1:])[0])}
+    def fronts(self, geo: enr.Geometry) -> dict:
+        """σ of the two ends of the HF polyline."""
+        c = geo.cracks[self.k]
+        return {0: float(self.sigma(geo, c.points[:1])[0]), 1: float(self.sigma(geo, c.points[-1:])[0])}
+
+    def _injection_column(self, es: enr.EnrichedSpace) -> int:
+        """Global column of the fluid dof at the injection point (rank 0 owns it)."""
+        fl = es.fluid
+        inj = int(np.argmin(np.abs(self.sigma(es.geo, fl.node_x(self.k)))))
+        return int(es.columns.global_indices(2)[fl.dof[self.k][inj]])
 
     def _sources(self, pb, es, fs: FluidState, dt: float) -> float:
         """rhs_extra ← S·(−∫ q w_n + ∫ q ΔL − q(0) Q Δt) on the fluid dofs; returns the
         leaked volume of the trial step."""
         fl = es.fluid
         k = self.k
-        sig_nodes = self.sigma(es, fl.node_x(k))
+        sig_nodes = self.sigma(es.geo, fl.node_x(k))
         order = np.argsort(sig_nodes)
         assert np.all(order == np.arange(len(order))), "fluid nodes out of order"
         shift = sig_nodes[0] - fl.s[k][0]  # σ = s + shift
@@ -193,7 +201,7 @@ class HydraulicModel:
             a, b = s[:-1], s[1:]
             sq = (a[:, None] + (b - a)[:, None] * pts[None, :, 0]).ravel()
             wq = ((b - a)[:, None] * wts[None, :]).ravel()
-            t0 = fs.arrival(sq + shift, fs.t + dt, self.fronts(es))
+            t0 = fs.arrival(sq + shift, fs.t + dt, self.fronts(es.geo))
             # no more than the old aperture can leak: nothing from closed or dry parts
             w_old = self.aperture_at(fs.samples, sq + shift) if len(fs.samples[0]) else np.zeros_like(sq)
             dl = np.minimum(carter_leakoff(self.fluid.C_L, t0, fs.t, fs.t + dt), np.maximum(w_old, 0.0)) * wq
@@ -244,7 +252,7 @@ class HydraulicModel:
             jump = np.where(s0[:, None], u0 - u1, u1 - u0)
             weights = (L[:, None] * wts[None, :]).ravel()
             wq = np.einsum("ij,ij->i", jump, n) * weights
-            sq = self.sigma(es, xq.reshape(-1, 2))
+            sq = self.sigma(es.geo, xq.reshape(-1, 2))
         else:
             wq, sq, weights = np.empty(0), np.empty(0), np.empty(0)
         comm = es.comm
@@ -259,11 +267,7 @@ class HydraulicModel:
         return np.interp(sigma, s[order], (wq / weights)[order], left=outside, right=outside)
 
     def injection_pressure(self, es: enr.EnrichedSpace, x: PETSc.Vec) -> float:
-        fl = es.fluid
-        inj = int(np.argmin(np.abs(self.sigma(es, fl.node_x(self.k)))))
-        val = 0.0
-        if es.comm.rank == 0:
-            val = es.pressure_scale * float(x.getValue(int(es.columns.global_indices(2)[fl.dof[self.k][inj]])))
+        val = es.pressure_scale * float(x.getValue(self._injection_column(es))) if es.comm.rank == 0 else 0.0
         return es.comm.bcast(val, root=0)
 
     # -- the time control -----------------------------------------------------------
@@ -278,7 +282,7 @@ class HydraulicModel:
             if es.comm.rank == 0:
                 fo, fn = old.fluid, es.fluid
                 p_old = x_old.getValues(old.columns.global_indices(2)[fo.dof[self.k]].astype(PETSc.IntType))
-                p = np.interp(self.sigma(es, fn.node_x(self.k)), sigma_old, p_old)
+                p = np.interp(self.sigma(es.geo, fn.node_x(self.k)), sigma_old, p_old)
                 pb.x.setValues(es.columns.global_indices(2)[fn.dof[self.k]].astype(PETSc.IntType), p)
             pb.x.assemble()
             try:
@@ -430,7 +434,7 @@ class HydraulicModel:
         volume = float(samples[1].sum())
         w_inj = float(self.aperture_at(samples, 0.0, outside=None))  # at a crack mouth: the first sample
         return {"state": state, "es": es, "dt": best["dt"], "sifs": best["sifs"], "ratio": best["ratio"],
-                "supercritical": supercritical, "fluid_sigma": self.sigma(es, es.fluid.node_x(self.k)),
+                "supercritical": supercritical, "fluid_sigma": self.sigma(es.geo, es.fluid.node_x(self.k)),
                 "trials": len(trials) + len(failures), "failures": failures,
                 "newton": [t["newton"] for t in trials], "leaked": best["leaked"],
                 "samples": samples, "volume": volume, "p_inj": self.injection_pressure(es, pb.x), "w_inj": w_inj,
@@ -445,7 +449,7 @@ def propagate(hm: HydraulicModel, geo: enr.Geometry, obstacles: prop.Obstacles, 
     per step (time, Δt, half-lengths, injection pressure and aperture, volumes, the
     volume-balance error, Newton counts); ``on_step(step, rec)`` sees every step."""
     fs = FluidState()
-    fs.fronts = {e: [(0.0, s)] for e, s in hm.fronts(hm.space(geo)).items()}
+    fs.fronts = {e: [(0.0, s)] for e, s in hm.fronts(geo).items()}
     crack = geo.cracks[hm.k]
     dt, out, previous = dt0, [], None
     for step in range(steps + 1):
@@ -480,7 +484,7 @@ def propagate(hm: HydraulicModel, geo: enr.Geometry, obstacles: prop.Obstacles, 
             q, event, j = prop.advance(tip.position, tip.direction, alpha, increment, obstacles,
                                        overshoot=0.1 * rec["es"].tip_h[t])
             prop.grow(geo, tip, q, event, j)
-        for e, s in hm.fronts(rec["es"]).items():
+        for e, s in hm.fronts(geo).items():
             fs.fronts[e].append((fs.t, s))
         previous = (rec["es"], rec["state"].problem.x.copy(), rec["fluid_sigma"])
         rec["state"].problem.destroy()

@@ -225,7 +225,8 @@ class EnrichedProblem:
         return self.x
 
     def destroy(self):
-        for o in (self.snes, self.A, self.K, *([self.Kp] if self.Kp is not self.K else []), self.x, self._y, self._r, self.f, *self.b):
+        extra = [self.Kp] if self.Kp is not self.K else []
+        for o in (self.snes, self.A, self.K, *extra, self.x, self._y, self._r, self.f, *self.b):
             if o is not None:
                 o.destroy()
 
