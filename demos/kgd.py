@@ -16,8 +16,12 @@ The problem is solved fully coupled, as in the paper's Section 2:
 * Reynolds lubrication (Eq. (6)) along the crack, cubic law, zero leak-off, no fluid lag
   (the fluid front is at the tip);
 * one monolithic Newton solve for [u, enriched dofs, p] per trial time step, and a time
-  control that picks Δt so that the tips are exactly critical, K_e = K_IC, after each
-  fixed length increment.
+  control that picks Δt so that the tips are exactly critical after each fixed length
+  increment: K_e = K_IC (the paper's condition, ``--tip lefm``, the default of the
+  toughness regime), or the aperture near the tip on the universal tip asymptote at the
+  tip speed (``--tip universal``, the default of the viscosity regime, where the
+  toughness boundary layer at the tip is far below the element size; see
+  ``dolfrac.asymptote``).
 
 The computed half-length l(t), aperture w(0, t) and net pressure p_net(0, t) at the
 injection point are compared with the closed form of the chosen regime
@@ -29,7 +33,7 @@ every step so that a crash keeps the data), ``summary.json``, ``length.png``,
 ``aperture.png``, ``pressure.png``.
 
 Run:  python demos/kgd.py [--out DIR] [--regime toughness|viscosity] [--h H]
-                          [--steps N] [--increment DA]
+                          [--steps N] [--increment DA] [--tip lefm|universal]
 Exit status 1 (with the steps computed so far written) if a Newton solve fails.
 """
 
@@ -64,9 +68,12 @@ Exit status 1 (with the steps computed so far written) if a Newton solve fails.
 #   l = 0.616 (E'Q0³t⁴/μ')^(1/6),  w(0) = 1.134 (μ'Q0³t²/E')^(1/6),
 #   p_net(0) = 0.545 (μ'E'²/t)^(1/3).
 #
-# The numerical fracture starts from a 1 m crack at t = 0 instead of from a point, so it
-# forgets its initial condition only after a while: errors are judged after the first
-# 10 % of the run (docs/verification.md, rows kgd-k and kgd-m).
+# The toughness-regime fracture starts from a closed 1 m crack at t = 0 instead of from a
+# point, so it forgets its initial condition only after a while: errors are judged after
+# the first 10 % of the run (docs/verification.md, rows kgd-k and kgd-m). The viscosity
+# regime starts from the M-vertex opening at l = 0.5 m, both tips one increment further
+# (``hydraulic.moving_start``): filling a closed crack of viscous fluid without a
+# lag would first suck its tips shut.
 
 import argparse
 import sys
@@ -83,7 +90,7 @@ from dolfrac import analytic, io, plot, verification
 from dolfrac import enrichment as enr
 from dolfrac import propagation as prop
 from dolfrac.forms.elasticity import cut_measures, opening
-from dolfrac.hydraulic import propagate
+from dolfrac.hydraulic import moving_start, propagate
 from dolfrac.solver import SolveError
 
 # ## Parameters
@@ -123,10 +130,10 @@ def closed_form(regime: str, t) -> dict:
 # the bottom-right corner; there is no far-field stress.
 
 
-def build(h: float, regime: str, final_half_length: float):
+def build(h: float, regime: str, final_half_length: float, tip: str):
     c = REGIMES[regime]
     # the hydraulic fracture is crack 0 of the geometry, fed at its centre (0, 0)
-    return verification.kgd_setup(h, c["mu"], c["Q0"], c["K_IC"], band=max(2.0, final_half_length + 0.4))
+    return verification.kgd_setup(h, c["mu"], c["Q0"], c["K_IC"], band=max(2.0, final_half_length + 0.4), tip=tip)
 
 
 # ## One row per step
@@ -155,17 +162,19 @@ def worst_errors(rows: list[dict]) -> dict:
     return {name: max(abs(r[f"err_{key}"]) for r in late) for name, key in QUANTITIES}
 
 
-# Each wing on its own: the tip positions and K_e/K_IC of the left (end 0 of the
-# polyline) and right (end 1) tips. A tip advances only if K_e ≥ 0.99 K_IC, so on a
-# mesh that is not symmetric one wing can lag a step behind the other.
+# Each wing on its own: the tip positions and the propagation ratio (K_e/K_IC, or the
+# aperture over the universal asymptote) of the left (end 0 of the polyline) and right
+# (end 1) tips. With K_e = K_IC a tip advances only if K_e ≥ 0.99 K_IC, so on a mesh
+# that is not symmetric one wing can lag a step behind the other; with the universal
+# asymptote both advance, in proportion to their speeds.
 
 
-def tip_columns(rec: dict, K_IC: float) -> dict:
+def tip_columns(rec: dict) -> dict:
     out = {}
-    for s in rec["sifs"]:
+    for s, r in zip(rec["sifs"], rec["tip_ratios"]):
         side = "left" if s["end"] == 0 else "right"
         out[f"x_{side}"] = s["position"][0]
-        out[f"Ke_{side}"] = float(prop.equivalent_sif(s["KI"], s["KII"])) / K_IC
+        out[f"ratio_{side}"] = float(r)
     return out
 
 
@@ -226,8 +235,12 @@ def main(argv=None) -> dict:
     ap.add_argument("--h", type=float, default=0.025, help="mesh size along the crack (m)")
     ap.add_argument("--steps", type=int, default=11, help="number of tip advances")
     ap.add_argument("--increment", type=float, default=0.1, help="tip advance per step (m)")
+    ap.add_argument("--tip", choices=("lefm", "universal"), default=None,
+                    help="propagation condition (default: lefm for toughness, universal for viscosity)")
     args = ap.parse_args(argv)
-    final_l = A0 + args.steps * args.increment
+    args.tip = args.tip or ("lefm" if args.regime == "toughness" else "universal")
+    moving = args.regime == "viscosity"
+    final_l = A0 + (args.steps + moving) * args.increment
     if args.h <= 0 or args.steps < 0 or args.increment <= 0:
         ap.error("--h and --increment must be > 0, --steps >= 0")
     if final_l > 0.25 * L_DOMAIN:
@@ -241,7 +254,9 @@ def main(argv=None) -> dict:
         f"μ = {c['mu']:g} Pa·s, Q0 = {c['Q0']:g} m²/s (total, both wings) → K_m = {Km:.3g}")
 
     t_start = time.perf_counter()
-    md, hm, geo = build(args.h, args.regime, final_l)
+    md, hm, geo = build(args.h, args.regime, final_l, args.tip)
+    obstacles = prop.Obstacles(md.bounds, [], [])
+    fs = moving_start(hm, geo, obstacles, args.increment) if moving else None
     csv_path = args.out / "kgd.csv"
     rows: list[dict] = []
     clock = [time.perf_counter()]
@@ -251,7 +266,7 @@ def main(argv=None) -> dict:
     def on_step(step: int, rec: dict, row: dict) -> None:
         now = time.perf_counter()
         stored = stored_volume_form(rec)
-        rows.append({**with_reference(row, args.regime), **tip_columns(rec, c["K_IC"]), "stored_form": stored,
+        rows.append({**with_reference(row, args.regime), **tip_columns(rec), "stored_form": stored,
                      "balance_error_form": (row["injected"] - stored - row["leaked"]) / row["injected"],
                      "wall_s": now - clock[0]})
         clock[0] = now
@@ -264,7 +279,8 @@ def main(argv=None) -> dict:
 
     status, error = "completed", None
     try:
-        propagate(hm, geo, prop.Obstacles(md.bounds, [], []), args.increment, args.steps, on_step=on_step)
+        propagate(hm, geo, obstacles, args.increment, args.steps, on_step=on_step,
+                  fs=fs, dt0=0.1 * fs.t if fs else 1.0)
     except SolveError as exc:
         status, error = "failed", str(exc)
 
@@ -277,6 +293,7 @@ def main(argv=None) -> dict:
         "parameters": {"E": E, "nu": NU, "K_IC": c["K_IC"], "mu": c["mu"], "Q0": c["Q0"],
                        "Q0_is": "total injection rate into both wings (m²/s)", "h": args.h,
                        "steps": args.steps, "increment": args.increment, "initial_half_length": A0,
+                       "tip_condition": args.tip, "start": "M-vertex, moving" if moving else "closed crack",
                        "domain": [L_DOMAIN, L_DOMAIN]},
         "steps_done": len(rows),
         "t_end": rows[-1]["t"] if rows else None,
@@ -294,9 +311,7 @@ def main(argv=None) -> dict:
     io.write_json(args.out / "summary.json", summary, comm)
 
     if status != "completed":
-        known = (f"In the viscosity regime (K_m = {Km:.2g}) the Δt search is still fragile on coarse "
-                 "meshes (see README, status)." if args.regime == "viscosity" else
-                 f"The toughness regime (K_m = {Km:.2g}) is expected to converge: please report this.")
+        known = f"Both regimes (here K_m = {Km:.2g}) are expected to converge: please report this."
         say(f"\nFAILED after {len(rows)} step(s) of {args.steps + 1}: the coupled solve failed ({error}).\n"
             f"{known} " + (f"The steps computed so far are in {csv_path}; see also " if rows else "See ")
             + f"{args.out / 'summary.json'}.",

@@ -8,6 +8,7 @@ in the paper and ``docs/verification.md``. Equation numbers refer to ``reference
 """
 
 import numpy as np
+from scipy.special import gamma
 
 __all__ = [
     "plane_strain_modulus",
@@ -205,6 +206,16 @@ def kgd_viscosity(t, E, nu, mu, Q0):
         "w0": 1.134 * (mup * Q0**3 * t**2 / Ep) ** (1.0 / 6.0),
         "p0": 0.545 * (mup * Ep**2 / t) ** (1.0 / 3.0),
     }
+
+
+def kgd_viscosity_opening(x, t, E, nu, mu, Q0):
+    """Aperture w(x, t) (m) of the M-vertex KGD at distance x from the injection point,
+    to zeroth order w ∝ (1 − ξ²)^⅔, ξ = x/l (Adachi & Detournay 2002), scaled to hold
+    the injected volume Q0 t (w(0) is then 3 % below 1.134 of ``kgd_viscosity``)."""
+    m = kgd_viscosity(t, E, nu, mu, Q0)
+    xi = np.clip(np.abs(np.asarray(x, float)) / m["l"], 0.0, 1.0)
+    shape_volume = np.sqrt(np.pi) * gamma(5 / 3) / gamma(13 / 6)  # ∫₋₁¹ (1 − ξ²)^⅔ dξ
+    return Q0 * t / (shape_volume * m["l"]) * (1 - xi**2) ** (2 / 3)
 
 
 def kgd_toughness(t, E, nu, KIC, Q0):

@@ -622,11 +622,25 @@ class Fluid(_Section):
 
 
 class Propagation(_Section):
-    """``[propagation]``: fixed tip increment per step and the step control."""
+    """``[propagation]``: fixed tip increment per step and the step control.
+
+    ``tip_asymptote`` (fluid-driven runs): the propagation condition, ``"lefm"``
+    (K_e = K_IC, the paper's) or ``"universal"`` (the aperture at ``tip_distance``
+    tip-element sizes behind the tip matches the universal HF tip asymptote at the
+    tip speed; see ``dolfrac.asymptote``); ``"auto"``: universal unless the
+    dimensionless toughness K_m ≥ 4 (toughness-dominated). ``start``: from the
+    closed initial HF at t = 0, or ``"moving"``, from the initial HF already
+    propagating as the M-vertex KGD of its length (``hydraulic.moving_start``).
+    ``stop_past_cavities``: end the run once every active tip lies beyond every
+    cavity along its direction of growth (``propagation.past_cavities``)."""
 
     increment: Positive
     max_steps: Annotated[StrictInt, Field(ge=1)] = 40
     control: Literal["toughness", "mass-balance"] = "toughness"
+    tip_asymptote: Literal["auto", "lefm", "universal"] = "auto"
+    tip_distance: Annotated[Num, Field(gt=0)] = 2.0
+    start: Literal["closed", "moving"] = "closed"
+    stop_past_cavities: StrictBool = False
     dt_tol: Annotated[Num, Field(gt=0, lt=1)] = 0.01
 
 

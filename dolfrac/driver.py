@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
+from dolfrac import analytic
 from dolfrac import enrichment as enr
 from dolfrac import meshing
 from dolfrac import propagation as prop
@@ -329,8 +330,15 @@ def _figures(setup: Setup, state, out_dir: Path, case) -> None:
 
 # -- fluid-driven runs ------------------------------------------------------------------
 
+def _Km(case, setup: Setup) -> float:
+    """The dimensionless toughness K_m = K'(E'³μ'Q_inj)^(−¼) of the case."""
+    mat = setup.model.material
+    return float(analytic.kgd_Km(mat.E, mat.nu, mat.K_IC, case.fluid.mu, case.fluid.Q_inj))
+
+
 def _hydraulic_model(case, setup: Setup):
     """The HF fed at ``case.injection_point()``; errors name the case field."""
+    from dolfrac.asymptote import TipCondition
     from dolfrac.hydraulic import Fluid, HydraulicModel
 
     p = case.propagation
@@ -344,7 +352,11 @@ def _hydraulic_model(case, setup: Setup):
         raise RunError(f"fluid.injection_point: {inj.tolist()} is not on an HF crack (give a point of a "
                        "[[crack]] polyline)")
     f = case.fluid
-    return HydraulicModel(setup.model, Fluid(f.mu, f.Q_inj, f.C_L), on[0], inj, dt_tol=p.dt_tol)
+    kind = p.tip_asymptote
+    if kind == "auto":
+        kind = "lefm" if _Km(case, setup) >= 4 else "universal"
+    return HydraulicModel(setup.model, Fluid(f.mu, f.Q_inj, f.C_L), on[0], inj, dt_tol=p.dt_tol,
+                          tip=TipCondition(kind, p.tip_distance))
 
 
 def run_hydraulic(case, out_dir: Path, restart=None, progress: bool = True) -> dict:
@@ -367,10 +379,13 @@ def run_hydraulic(case, out_dir: Path, restart=None, progress: bool = True) -> d
         dio.write_json(out_dir / "case.json", case.model_dump(mode="json"))
     writer = dio.FieldWriter(out_dir, setup.model) if case.output.xdmf else _NoWriter()
     summary = {"case": case.name, "kind": case.kind, "status": "running", "steps": 0, "control": "toughness",
+               "tip_asymptote": hm.tip.kind,
+               "K_m": _Km(case, setup),
                "cells": setup.model.md.mesh.topology.index_map(2).size_global,
                "injection_point": hm.injection.tolist()}
     tips_rows, p_rows = [], []
     where = {"step": 0, "t": 0.0}
+    last = {}
 
     def on_step(step, rec, row):
         where.update(step=step, t=row["t"])
@@ -381,7 +396,8 @@ def run_hydraulic(case, out_dir: Path, restart=None, progress: bool = True) -> d
                               "Ke": float(prop.equivalent_sif(s["KI"], s["KII"])),
                               "kink_deg": float(np.degrees(prop.kink_angle(s["KI"], s["KII"])))})
         p_rows.append({k: row[k] for k in ("step", "t", "dt", "p_inj", "w_inj", "injected", "stored", "leaked",
-                                           "balance_error", "Ke_ratio", "dt_trials", "newton")})
+                                           "balance_error", "tip_ratio", "dt_trials", "newton",
+                                           "kink_corrections")})
         dio.write_table(out_dir / "tips.csv", tips_rows)
         dio.write_table(out_dir / "pressure.csv", p_rows)
         writer.write(rec["state"], step, row["t"])
@@ -390,9 +406,22 @@ def run_hydraulic(case, out_dir: Path, restart=None, progress: bool = True) -> d
         timer.add("dt search", rec["search_time"])
         for k, v in {**rec["es"].timings, **rec["state"].problem.timings}.items():
             timer.add(k, v)
+        last["state"] = rec["state"]
+        geo = setup.geometry
+        on = [t for t in rec["es"].tips if geo.cracks[t.crack].state[0 if t.end == 0 else 1] == "active"]
+        if case.propagation.stop_past_cavities and geo.cavities and all(
+                prop.past_cavities(t, geo.cavities) for t in on):
+            summary["stopped"] = "every active tip is past the cavities"
+            return True
+        return False
 
     try:
-        hydraulic.propagate(hm, setup.geometry, setup.obstacles, setup.increment, setup.max_steps, on_step=on_step)
+        fs = None
+        if case.propagation.start == "moving":
+            fs = hydraulic.moving_start(hm, setup.geometry, setup.obstacles, setup.increment)
+            summary["t_start"] = fs.t
+        hydraulic.propagate(hm, setup.geometry, setup.obstacles, setup.increment, setup.max_steps, on_step=on_step,
+                            fs=fs, dt0=0.1 * fs.t if fs else 1.0)
         summary["status"] = "completed"
     except SolveError as exc:
         summary.update(status="failed", error=str(exc), residual_history=exc.history)
@@ -409,6 +438,7 @@ def run_hydraulic(case, out_dir: Path, restart=None, progress: bool = True) -> d
             summary["max_volume_balance_error"] = max(abs(r["balance_error"]) for r in p_rows)
             summary["newton_iterations"] = int(sum(r["newton"] for r in p_rows))
             summary["dt_search_solves"] = int(sum(r["dt_trials"] for r in p_rows))
+            summary["kink_corrections"] = int(p_rows[-1]["kink_corrections"])
             summary["time_s"] = p_rows[-1]["t"]
         summary["wall_time_s"] = {**{k: round(v, 4) for k, v in timer.phases.items()},
                                   "total": round(time.perf_counter() - t_start, 4)}
@@ -420,4 +450,9 @@ def run_hydraulic(case, out_dir: Path, restart=None, progress: bool = True) -> d
         t = [r["t"] for r in p_rows]
         plot.plot_series(out_dir / "pressure.png", t, {"injection pressure (MPa)": [r["p_inj"] / 1e6 for r in p_rows]},
                          "time (s)", "pressure (MPa)", title=f"{case.name}: injection pressure")
+    if p_rows and case.output.figure:
+        from dolfrac import plot
+
+        plot.plot_state(setup.model, last["state"], out_dir / "field.png", field="syy", compression_positive=True,
+                        title=f"{case.name}: σy and the fracture path at t = {p_rows[-1]['t']:.3g} s")
     return summary

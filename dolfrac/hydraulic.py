@@ -30,10 +30,12 @@ from dolfinx import fem
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from dolfrac import analytic
 from dolfrac import enrichment as enr
 from dolfrac import propagation as prop
+from dolfrac.asymptote import TipCondition, tip_speed, universal_aperture
 from dolfrac import solver as slv
-from dolfrac.fluid import arc_length, carter_leakoff
+from dolfrac.fluid import arc_length, carter_leakoff, point_at
 from dolfrac.forms import elasticity as el
 from dolfrac.forms.lubrication import cubic_law, fluid_terms
 from dolfrac.mechanics import ElasticModel, State
@@ -82,6 +84,26 @@ class FluidState:
     samples: tuple[np.ndarray, np.ndarray, np.ndarray] = (np.empty(0), np.empty(0), np.empty(0))
     fronts: dict = field(default_factory=dict)  # end (0/1) -> list[(t, σ)]
 
+    @classmethod
+    def holding(cls, hm: HydraulicModel, geo: enr.Geometry, t: float, aperture) -> FluidState:
+        """A fracture that already holds fluid at time t (s), with the aperture
+        ``aperture(σ)`` (m) along the HF (σ from the injection point; none inside a
+        meshed hole), all of it injected, none leaked: the initial state of a run
+        that starts from a known solution (``moving_start``)."""
+        fr = hm.fronts(geo)
+        pts, wts = np.polynomial.legendre.leggauss(4)
+        edges = np.linspace(fr[0], fr[1], 401)
+        a, b = edges[:-1, None], edges[1:, None]
+        sq = (0.5 * (a + b) + 0.5 * (b - a) * pts).ravel()
+        wq = (0.5 * (b - a) * wts).ravel()
+        x = point_at(geo.cracks[hm.k], sq + arc_length(geo.cracks[hm.k], hm.injection[None])[0])
+        inside = np.zeros(len(sq), bool)
+        for c, r in hm.el.md.holes:
+            inside |= np.hypot(*(x - np.asarray(c)).T) < r
+        wwq = np.where(inside, 0.0, np.asarray(aperture(sq), float)) * wq
+        return cls(t=t, injected=float(wwq.sum()), samples=(sq, wwq, wq),
+                   fronts={e: [(t, f)] for e, f in fr.items()})
+
     def arrival(self, sigma: np.ndarray, t_new: float, front_new: dict) -> np.ndarray:
         """t0(σ): when the fluid front passed σ (0 inside the initial crack); the
         front moves at constant speed during the current step to ``front_new``."""
@@ -100,15 +122,16 @@ class HydraulicModel:
     ``penalty`` k_N (Pa/m) of the face contact (default 100 E'/h_min);
     ``residual_aperture`` w_r (m) of closed walls in the flow law
     (``lubrication.hydraulic_aperture``); ``stabilization`` β of the pressure
-    stabilisation β h³/E' (``lubrication.fluid_terms``); ``dt_tol``: |K_e/K_IC − 1|
-    accepted.
+    stabilisation β h³/E' (``lubrication.fluid_terms``); ``tip``: the propagation
+    condition (``asymptote.TipCondition``); ``dt_tol``: |ratio − 1| accepted.
     """
 
     def __init__(self, elastic: ElasticModel, fluid: Fluid, crack: int, injection, penalty: float | None = None,
                  law=cubic_law, dt_tol: float = 0.01, options: dict | None = None,
-                 residual_aperture: float = 1e-7, stabilization: float = 10.0):
+                 residual_aperture: float = 1e-7, stabilization: float = 10.0,
+                 tip: TipCondition = TipCondition()):
         self.el, self.fluid, self.k, self.injection = elastic, fluid, crack, np.asarray(injection, float)
-        self.law, self.dt_tol = law, dt_tol
+        self.law, self.dt_tol, self.tip = law, dt_tol, tip
         if residual_aperture <= 0:
             raise ValueError(f"residual_aperture: must be > 0 (got {residual_aperture})")
         self.residual_aperture = float(residual_aperture)
@@ -270,6 +293,44 @@ class HydraulicModel:
         val = es.pressure_scale * float(x.getValue(self._injection_column(es))) if es.comm.rank == 0 else 0.0
         return es.comm.bcast(val, root=0)
 
+    def tip_ratios(self, es: enr.EnrichedSpace, state: State, sifs: list[dict], dt: float,
+                   advance: dict) -> tuple[np.ndarray, np.ndarray]:
+        """The propagation ratio of every tip of ``es`` (1: critical, see
+        ``asymptote.TipCondition``) and, for the universal condition, the tip speed
+        (m/s) the aperture near each tip stands for (``asymptote.tip_speed``; NaN for
+        LEFM); ``advance`` (m) per crack end (0/1) over the step."""
+        mat = self.el.material
+        Ke = fluid_driven_sif([s["KI"] for s in sifs], [s["KII"] for s in sifs])
+        if self.tip.kind == "lefm":
+            return Ke / mat.K_IC, np.full(len(Ke), np.nan)
+        samples = self.opening_samples(es, state.w)
+        fronts = self.fronts(es.geo)
+        ratios, speeds = np.zeros(len(es.tips)), np.zeros(len(es.tips))
+        args = (mat.E_prime, mat.K_IC, self.fluid.mu, self.fluid.C_L)
+        for t, tip in enumerate(es.tips):
+            e = 0 if tip.end == 0 else 1
+            s_star = min(self.tip.distance * es.tip_h[t], 0.5 * abs(fronts[e]))
+            w_h = float(self.aperture_at(samples, fronts[e] + (s_star if e == 0 else -s_star)))
+            # critical in LEFM too (w_a ≥ the LEFM aperture): a tip shut by the confining
+            # stress (K_I ≤ 0) does not grow however open the crack behind it is
+            w_a = universal_aperture(s_star, advance.get(e, 0.0) / dt, *args)
+            ratios[t] = min(w_h / w_a, Ke[t] / mat.K_IC)
+            speeds[t] = tip_speed(w_h, s_star, *args) if Ke[t] > 0 else 0.0
+        return ratios, speeds
+
+    def advances(self, rec: dict, active: np.ndarray, increment: float) -> np.ndarray:
+        """How far (m) each tip of a solved step advances next. LEFM: ``increment``
+        for every active tip within 1 % of critical. Universal: in proportion to the
+        tip speeds, the fastest tip by ``increment`` (tips slower than 10 % of it
+        stay), so that tips moving together keep moving together; until a tip has
+        moved (no speed yet), as LEFM."""
+        r, V = rec["tip_ratios"], rec["tip_speeds"]
+        grow = active & (r >= 1 - 1e-2)
+        if self.tip.kind == "lefm" or not np.any(active & (V > 0)) or not rec["moved"]:
+            return np.where(grow, increment, 0.0)
+        frac = np.where(active, V, 0.0) / np.max(np.where(active, V, 0.0))
+        return np.where(frac >= 0.1, increment * frac, 0.0)
+
     # -- the time control -----------------------------------------------------------
     def _first_solve(self, es, pb, previous) -> None:
         """The first Newton solve on a space (Δt set): from the previous step's
@@ -302,13 +363,14 @@ class HydraulicModel:
     def step(self, geo: enr.Geometry, fs: FluidState, dt_guess: float, active: list[bool],
              previous: tuple | None = None) -> dict:
         """Solve the step at the critical Δt. Returns a record with the state, its SIFs,
-        Δt, the Newton counts and the volumes; ``fs`` is not modified. ``previous``:
-        (space, solution, σ of its fluid nodes) of the previous step, the first
-        initial guess."""
+        the tip ratios, Δt, the Newton counts and the volumes; ``fs`` is not modified.
+        ``previous``: (space, solution, σ of its fluid nodes) of the previous step, the
+        first initial guess."""
         es = self.space(geo)
         pb, dtc, state = self.problem(es)
         trials = []
-        K_IC = self.el.material.K_IC
+        # how far each crack end moved since the last solved step (the tip speed is advance/Δt)
+        advance = {e: abs(f) - abs(fs.fronts[e][-1][1]) for e, f in self.fronts(geo).items()}
 
         failures = []
 
@@ -342,12 +404,10 @@ class HydraulicModel:
                 solve_at(dt, depth + 1)
                 return
             sifs = self.el.sifs(state)
-            KI = np.array([s["KI"] for s in sifs])
-            KII = np.array([s["KII"] for s in sifs])
-            Ke = fluid_driven_sif(KI, KII)
-            r = float(np.max(np.where(active, Ke, -np.inf)) / K_IC) if any(active) else 0.0
+            tr, speeds = self.tip_ratios(es, state, sifs, dt, advance)
+            r = float(np.max(np.where(active, tr, -np.inf))) if any(active) else 0.0
             trials.append({"dt": dt, "ratio": r, "newton": pb.snes.getIterationNumber(), "leaked": leaked,
-                           "sifs": sifs, "x": pb.x.copy()})
+                           "sifs": sifs, "tip_ratios": tr, "tip_speeds": speeds, "x": pb.x.copy()})
 
         def ratio(dt: float) -> float | None:
             """K_e/K_IC − 1 at Δt, None if Newton fails even with continuation."""
@@ -434,6 +494,8 @@ class HydraulicModel:
         volume = float(samples[1].sum())
         w_inj = float(self.aperture_at(samples, 0.0, outside=None))  # at a crack mouth: the first sample
         return {"state": state, "es": es, "dt": best["dt"], "sifs": best["sifs"], "ratio": best["ratio"],
+                "tip_ratios": best["tip_ratios"], "tip_speeds": best["tip_speeds"],
+                "moved": any(a > 0 for a in advance.values()),
                 "supercritical": supercritical, "fluid_sigma": self.sigma(es.geo, es.fluid.node_x(self.k)),
                 "trials": len(trials) + len(failures), "failures": failures,
                 "newton": [t["newton"] for t in trials], "leaked": best["leaked"],
@@ -441,21 +503,81 @@ class HydraulicModel:
                 "search_time": time.perf_counter() - t0}
 
 
-def propagate(hm: HydraulicModel, geo: enr.Geometry, obstacles: prop.Obstacles, increment: float, steps: int,
-              dt0: float = 1.0, on_step=None) -> list[dict]:
-    """The fluid-driven growth loop: at every step the critical Δt (``step``), then
-    each active tip with K_e ≥ (1 − tol)·K_IC advances by ``increment`` in its kink
-    direction (cut at a cavity, the boundary or a meshed hole). Returns one record
-    per step (time, Δt, half-lengths, injection pressure and aperture, volumes, the
-    volume-balance error, Newton counts); ``on_step(step, rec)`` sees every step."""
-    fs = FluidState()
-    fs.fronts = {e: [(0.0, s)] for e, s in hm.fronts(geo).items()}
+LOCAL_SYMMETRY = 0.1  # |K_II|/K_I after a kink above which a K_II of flipped sign is corrected
+
+
+def _local_symmetry(hm: HydraulicModel, geo: enr.Geometry, rec: dict, kinks: dict, obstacles) -> bool:
+    """The principle of local symmetry over a finite increment: a tip whose K_II
+    changed sign after its last kink α (and is still above ``LOCAL_SYMMETRY`` K_I)
+    overshot the curving path. K_II varies about linearly with the kink angle, from
+    K_II,prev at α = 0 (the straight continuation sees about the same field) to
+    K_II at α, so K_II = 0 at α* = α K_II,prev/(K_II,prev − K_II): the last segment is
+    turned to α* about its start (same length). ``kinks``: end → (α, K_II,prev,
+    start, direction, length) of the last advance. Returns whether a tip moved."""
+    crack, moved = geo.cracks[hm.k], False
+    for t, tip in enumerate(rec["es"].tips):
+        e = 0 if tip.end == 0 else 1
+        s = rec["sifs"][t]
+        if e not in kinks or s["KI"] <= 0:
+            continue
+        alpha, KII_prev, start, direction, length = kinks[e]
+        if s["KII"] * KII_prev >= 0 or abs(s["KII"]) <= LOCAL_SYMMETRY * s["KI"]:
+            continue
+        a_star = alpha * KII_prev / (KII_prev - s["KII"])
+        q, event, _ = prop.advance(start, direction, a_star, length, obstacles, 0.1 * rec["es"].tip_h[t])
+        if event == "active":
+            crack.points[0 if e == 0 else -1] = q
+            moved = True
+    return moved
+
+
+def moving_start(hm: HydraulicModel, geo: enr.Geometry, obstacles: prop.Obstacles, increment: float) -> FluidState:
+    """Start a run from a fracture already propagating in the viscosity regime, not
+    from a closed crack: the HF of half-length l (the mean distance of its tips from
+    the injection point) holds the M-vertex KGD opening of the same l at its time t0
+    (``analytic.kgd_viscosity_opening``; none of it inside a meshed hole), and each
+    active tip is moved ``increment`` straight on, so that the first step solves a
+    moving tip (``geo`` is changed in place). Filling a closed crack with a viscous
+    fluid without a lag would instead suck the tips shut while the fluid front
+    crawls towards them. Returns the initial ``FluidState``."""
+    mat, f = hm.el.material, hm.fluid
+    l = float(np.mean([abs(s) for s in hm.fronts(geo).values()]))
+    m = analytic.kgd_viscosity(1.0, mat.E, mat.nu, f.mu, f.Q_inj)  # l ∝ t^(2/3)
+    t0 = float((l / m["l"]) ** 1.5)
+    fs = FluidState.holding(hm, geo, t0, lambda s: analytic.kgd_viscosity_opening(s, t0, mat.E, mat.nu, f.mu,
+                                                                                 f.Q_inj))
     crack = geo.cracks[hm.k]
-    dt, out, previous = dt0, [], None
+    for tip in geo.tips():
+        e = 0 if tip.end == 0 else 1
+        if tip.crack == hm.k and crack.state[e] == "active":
+            q, event, j = prop.advance(tip.position, tip.direction, 0.0, increment, obstacles, 0.1 * hm.el.bg.hmin)
+            prop.grow(geo, tip, q, event, j)
+    return fs
+
+
+def propagate(hm: HydraulicModel, geo: enr.Geometry, obstacles: prop.Obstacles, increment: float, steps: int,
+              dt0: float = 1.0, on_step=None, fs: FluidState | None = None) -> list[dict]:
+    """The fluid-driven growth loop: at every step the critical Δt (``step``), then
+    the tips advance in their kink directions (by ``increment``, or in proportion to
+    their speeds: ``HydraulicModel.advances``; cut at a cavity, the boundary or a
+    meshed hole); a kink that overshot is corrected once by re-solving the step
+    (``_local_symmetry``). Returns one record per step (time, Δt, half-lengths,
+    injection pressure and aperture, volumes, the volume-balance error, Newton
+    counts, the kink corrections so far); ``on_step(step, rec, row)`` sees every
+    step and stops the run by returning True.
+    ``fs``: the initial fluid state (default: an empty crack at t = 0)."""
+    if fs is None:
+        fs = FluidState(fronts={e: [(0.0, s)] for e, s in hm.fronts(geo).items()})
+    crack = geo.cracks[hm.k]
+    dt, out, previous, kinks, corrected = dt0, [], None, {}, 0
     for step in range(steps + 1):
         ends = [e for e, flag in ((0, crack.tip_start), (1, crack.tip_end)) if flag]
         active = [crack.state[e] == "active" for e in ends]
         rec = hm.step(geo, fs, dt, active, previous)
+        if kinks and _local_symmetry(hm, geo, rec, kinks, obstacles):
+            rec["state"].problem.destroy()
+            rec = hm.step(geo, fs, dt, active, previous)
+            corrected += 1
         dt = rec["dt"]
         fs.t += dt
         fs.injected += hm.fluid.Q_inj * dt
@@ -464,28 +586,28 @@ def propagate(hm: HydraulicModel, geo: enr.Geometry, obstacles: prop.Obstacles, 
         row = {"step": step, "t": fs.t, "dt": dt, "length": crack.length, "p_inj": rec["p_inj"],
                "w_inj": rec["w_inj"], "injected": fs.injected, "stored": rec["volume"], "leaked": fs.leaked,
                "balance_error": (fs.injected - rec["volume"] - fs.leaked) / fs.injected,
-               "Ke_ratio": rec["ratio"], "dt_trials": rec["trials"], "newton": sum(rec["newton"]),
-               "search_time": rec["search_time"]}
+               "tip_ratio": rec["ratio"], "dt_trials": rec["trials"], "newton": sum(rec["newton"]),
+               "search_time": rec["search_time"], "kink_corrections": corrected}
         out.append(row)
-        if on_step is not None:
-            on_step(step, rec, row)
-        if step == steps:
+        stop = on_step is not None and bool(on_step(step, rec, row))
+        if step == steps or stop:
             rec["state"].problem.destroy()
             break
-        K_IC = hm.el.material.K_IC
+        for e, s in hm.fronts(geo).items():  # the fronts of the solved geometry at the solved time
+            fs.fronts[e].append((fs.t, s))
         tips = rec["es"].tips
-        for t, s in enumerate(rec["sifs"]):
-            tip = tips[t]
-            e = 0 if tip.end == 0 else 1
-            Ke = float(fluid_driven_sif(s["KI"], s["KII"]))
-            if crack.state[e] != "active" or Ke < (1 - 1e-2) * K_IC:
+        on = np.array([crack.state[0 if tip.end == 0 else 1] == "active" for tip in tips])
+        kinks = {}
+        for t, da in enumerate(hm.advances(rec, on, increment)):
+            if da <= 0:
                 continue
+            s, tip = rec["sifs"][t], tips[t]
             alpha = float(prop.kink_angle(s["KI"], s["KII"]))
-            q, event, j = prop.advance(tip.position, tip.direction, alpha, increment, obstacles,
+            q, event, j = prop.advance(tip.position, tip.direction, alpha, da, obstacles,
                                        overshoot=0.1 * rec["es"].tip_h[t])
             prop.grow(geo, tip, q, event, j)
-        for e, s in hm.fronts(geo).items():
-            fs.fronts[e].append((fs.t, s))
+            if event == "active":
+                kinks[0 if tip.end == 0 else 1] = (alpha, s["KII"], tip.position, tip.direction, da)
         previous = (rec["es"], rec["state"].problem.x.copy(), rec["fluid_sigma"])
         rec["state"].problem.destroy()
         if not any(crack.state[e] == "active" for e in (0, 1)):

@@ -75,6 +75,16 @@ class Crack:
     def length(self) -> float:
         return float(np.linalg.norm(np.diff(self.points, axis=0), axis=1).sum())
 
+    def straight_length(self, end: int, tol_deg: float = 2.0) -> float:
+        """Length (m) of the part behind the tip at ``end`` (0 or −1) that is straight
+        within ``tol_deg`` of the tip direction (up to the first kink)."""
+        p = self.points if end == -1 else self.points[::-1]
+        d = np.diff(p, axis=0)[::-1]  # from the tip backwards
+        L = np.linalg.norm(d, axis=1)
+        cos = d @ (d[0] / L[0]) / L
+        bent = np.nonzero(cos < np.cos(np.radians(tol_deg)))[0]
+        return float(L[: bent[0] if len(bent) else len(L)].sum())
+
     def tips(self, index: int = 0) -> list[Tip]:
         """The active tips (a tip whose state is not "active" is still listed if
         ``tip_start``/``tip_end`` say so; the driver filters on ``state``)."""

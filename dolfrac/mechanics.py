@@ -122,14 +122,18 @@ class ElasticModel:
         """K_I, K_II (Pa·m^½) and J (J/m²) at each tip for the domain radii
         R = f·R_max (f in ``radii``), R_max = min(``r_max``·h_tip, 0.9× the distance to
         the nearest other discontinuity: cavity, other crack, outer boundary, meshed
-        hole, or the crack length behind the tip). The reported K is that of the
+        hole, or the crack length behind the tip; and 0.9× the straight part behind the
+        tip, but not below 2 h_tip: the auxiliary fields assume straight faces inside
+        the domain, and a kink inside it spoils K_II). The reported K is that of the
         largest radius; ``spread`` is the largest relative deviation between radii."""
         es = state.es
         ev = SIFEvaluator(es, self.material, state.u_bg, state.w, state.sigma_bg, state.sigma_cut,
                           face_pressure=self.loads.face_pressure)
         out = []
         for t, tip in enumerate(es.tips):
-            R_max = min(r_max * es.tip_h[t], 0.9 * self._clearance(es.geo, tip))
+            h = es.tip_h[t]
+            straight = es.geo.cracks[tip.crack].straight_length(tip.end)
+            R_max = min(r_max * h, 0.9 * self._clearance(es.geo, tip), max(0.9 * straight, 2.0 * h))
             rows = [{"R": f * R_max, **ev.evaluate(tip, f * R_max)} for f in radii]
             KI = np.array([r["KI"] for r in rows])
             ref = max(abs(KI[-1]), 1e-300)

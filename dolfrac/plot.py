@@ -149,13 +149,13 @@ def plot_paths(path: Path, tip_paths: dict[str, np.ndarray], cavities=(), bounds
 
 def plot_series(path: Path, x, ys: dict[str, np.ndarray], xlabel: str, ylabel: str, title: str = "",
                 reference: dict | None = None, comm: MPI.Comm = MPI.COMM_WORLD) -> Path:
-    """Lines ``ys`` (label → values over ``x``) and dashed references (label → values
-    over ``x``, or an (x_ref, y_ref) tuple). Rank 0 writes."""
+    """Lines ``ys`` (label → values over ``x``, or an (x_line, y_line) tuple) and
+    dashed references (the same). Rank 0 writes."""
     if comm.rank != 0:
         return Path(path)
     fig, ax = plt.subplots(figsize=(6, 4))
     for name, y in ys.items():
-        ax.plot(x, y, "-o", ms=3, label=name)
+        ax.plot(*(y if isinstance(y, tuple) else (x, y)), "-o", ms=3, label=name)
     for (name, r), ls in zip((reference or {}).items(), REFERENCE_STYLES):
         xr, yr = r if isinstance(r, tuple) else (x, r)
         ax.plot(xr, yr, color="k", ls=ls, lw=1.0, label=name)

@@ -214,6 +214,12 @@ def critical_load_factor(Ke: np.ndarray, K_IC: float) -> float:
     return K_IC / kmax
 
 
+def past_cavities(tip, cavities) -> bool:
+    """Whether the tip lies beyond every cavity along its direction of growth:
+    (x_tip − x_c)·d > the cavity's larger semi-axis (it can no longer run into one)."""
+    return all(float((tip.position - c.center) @ tip.direction) > max(c.A, c.B) for c in cavities)
+
+
 def grow(geo, tip, q: np.ndarray, event: str, cavity: int) -> None:
     """Apply an ``advance`` to the geometry (``enrichment.Geometry``): append the new
     tip position; a tip that penetrated a cavity or left the domain stops (it is no

@@ -200,11 +200,12 @@ def kink() -> Iterator[dict]:
                    0.005, t0, absolute=True)
 
 
-def kgd_setup(h, mu, Q, K_IC, C_L=0.0, band=2.0):
+def kgd_setup(h, mu, Q, K_IC, C_L=0.0, band=2.0, tip="lefm"):
     """Bi-wing KGD: a 1 m crack along y = 0 fed at its centre, in a 20 m square
     meshed at 0.25 m and at ``h`` in a 1 m wide band |x| ≤ ``band``, no far field,
-    rigid motion removed at the bottom corners. Returns (mesh data, HydraulicModel,
-    geometry)."""
+    rigid motion removed at the bottom corners; ``tip``: the propagation condition
+    (``asymptote.TipCondition``). Returns (mesh data, HydraulicModel, geometry)."""
+    from dolfrac.asymptote import TipCondition
     from dolfrac.hydraulic import Fluid, HydraulicModel
 
     md = meshing.build("plate", width=20.0, height=20.0, h=0.25,
@@ -212,39 +213,63 @@ def kgd_setup(h, mu, Q, K_IC, C_L=0.0, band=2.0):
     model = ElasticModel(md, Material(E, NU, K_IC), Loads(),
                          [Constraint((0, 1), point=(-10.0, -10.0)), Constraint((1,), point=(10.0, -10.0))])
     geo = enr.Geometry([Crack([[-0.5, 0.0], [0.5, 0.0]])])
-    return md, HydraulicModel(model, Fluid(mu, Q, C_L), 0, (0.0, 0.0)), geo
+    return md, HydraulicModel(model, Fluid(mu, Q, C_L), 0, (0.0, 0.0), tip=TipCondition(tip)), geo
 
 
-def _kgd_run(h, steps, mu, Q, K_IC, C_L=0.0, increment=0.1):
-    from dolfrac.hydraulic import propagate
+def _kgd_run(h, steps, mu, Q, K_IC, C_L=0.0, increment=0.1, tip="lefm", moving=False):
+    """``moving``: from the M-vertex at l = 0.5 m, both tips one increment further
+    (``hydraulic.moving_start``), not from a closed crack at t = 0."""
+    from dolfrac.hydraulic import moving_start, propagate
 
-    md, hm, geo = kgd_setup(h, mu, Q, K_IC, C_L)
-    return propagate(hm, geo, prop.Obstacles(md.bounds, [], []), increment, steps)
+    md, hm, geo = kgd_setup(h, mu, Q, K_IC, C_L, tip=tip, band=max(2.0, 0.5 + (steps + 1) * increment + 0.4))
+    obstacles = prop.Obstacles(md.bounds, [], [])
+    fs = moving_start(hm, geo, obstacles, increment) if moving else None
+    return propagate(hm, geo, obstacles, increment, steps, fs=fs, dt0=0.1 * fs.t if fs else 1.0)
 
 
-def kgd_k(h: float = 0.025, steps: int = 11) -> Iterator[dict]:
-    """Toughness-dominated KGD (K_m ≈ 8 ≥ 4, zero leak-off) against the K-vertex:
-    half-length l, w(0) and p_net(0), worst step after the first 10 % of the run
-    (Q0 is the rate into both wings)."""
-    t0 = time.perf_counter()
-    mu, Q, K_IC = 1e-5, 1e-4, 2e6
-    rows = _kgd_run(h, steps, mu, Q, K_IC)
-    t_end = rows[-1]["t"]
-    late = [r for r in rows if r["t"] >= 0.1 * t_end]
+def _kgd_rows(case, rows, reference, tolerances, Km, t0) -> Iterator[dict]:
+    """Worst relative error of l, w(0), p_net(0) over the steps after the first 10 % of
+    the run against ``reference(t)`` (the closed form), and the volume balance."""
+    late = [r for r in rows if r["t"] >= 0.1 * rows[-1]["t"]]
     worst = {}
     for r in late:
-        ref = analytic.kgd_toughness(r["t"], E, NU, K_IC, Q)
+        ref = reference(r["t"])
         for name, val, rv in (("l", r["length"] / 2, ref["l"]), ("w(0)", r["w_inj"], ref["w0"]),
                               ("p_net(0)", r["p_inj"], ref["p0"])):
             err = abs(val / rv - 1)
             if err >= worst.get(name, (-1,))[0]:
                 worst[name] = (err, val, rv)
-    Km = analytic.kgd_Km(E, NU, K_IC, mu, Q)
     for name, (err, val, rv) in worst.items():
-        yield {**_row("kgd-k", f"{name}, worst step (K_m = {Km:.2f})", val, rv, 0.03, t0), "steps": len(rows)}
-    yield {"case": "kgd-k", "quantity": "volume balance injected = stored + leaked, worst step",
-           "value": max(abs(r["balance_error"]) for r in rows), "reference": 0.0, "tolerance": 1e-6,
-           "pass": max(abs(r["balance_error"]) for r in rows) <= 1e-6}
+        yield {**_row(case, f"{name}, worst step (K_m = {Km:.2f})", val, rv, tolerances[name], t0),
+               "steps": len(rows)}
+    bal = max(abs(r["balance_error"]) for r in rows)
+    yield {"case": case, "quantity": "volume balance injected = stored + leaked, worst step",
+           "value": bal, "reference": 0.0, "tolerance": 1e-6, "pass": bal <= 1e-6}
+
+
+def kgd_k(h: float = 0.025, steps: int = 11) -> Iterator[dict]:
+    """Toughness-dominated KGD (K_m ≈ 8 ≥ 4, zero leak-off) against the K-vertex:
+    half-length l, w(0) and p_net(0), worst step after the first 10 % of the run
+    (Q0 is the rate into both wings), with the paper's condition K_e = K_IC."""
+    t0 = time.perf_counter()
+    mu, Q, K_IC = 1e-5, 1e-4, 2e6
+    rows = _kgd_run(h, steps, mu, Q, K_IC)
+    yield from _kgd_rows("kgd-k", rows, lambda t: analytic.kgd_toughness(t, E, NU, K_IC, Q),
+                         {"l": 0.03, "w(0)": 0.03, "p_net(0)": 0.03}, analytic.kgd_Km(E, NU, K_IC, mu, Q), t0)
+
+
+def kgd_m(h: float = 0.05, steps: int = 8) -> Iterator[dict]:
+    """Viscosity-dominated KGD (K_m ≈ 0.08 ≤ 0.1, zero leak-off) against the M-vertex,
+    with the universal tip asymptote as the propagation condition
+    (``asymptote.TipCondition("universal")``). The run starts from the M-vertex
+    opening at l = 0.5 m (``analytic.kgd_viscosity_opening``): a closed 1 m crack
+    would first fill against tip suctions of the order of the net pressure, a no-lag
+    model's poor stand-in for the fluid lag of a real initiation."""
+    t0 = time.perf_counter()
+    mu, Q, K_IC = 0.01, 1e-3, 0.2e6
+    rows = _kgd_run(h, steps, mu, Q, K_IC, tip="universal", moving=True)
+    yield from _kgd_rows("kgd-m", rows, lambda t: analytic.kgd_viscosity(t, E, NU, mu, Q),
+                         {"l": 0.03, "w(0)": 0.03, "p_net(0)": 0.06}, analytic.kgd_Km(E, NU, K_IC, mu, Q), t0)
 
 
 def volume(h: float = 0.04, steps: int = 3) -> Iterator[dict]:
@@ -260,7 +285,7 @@ def volume(h: float = 0.04, steps: int = 3) -> Iterator[dict]:
 
 PROBLEMS: dict[str, Callable[..., Iterator[dict]]] = {
     "griffith": griffith, "edge": edge, "inclined": inclined, "sneddon": sneddon,
-    "kirsch": kirsch, "inglis": inglis, "kink": kink, "kgd-k": kgd_k, "volume": volume,
+    "kirsch": kirsch, "inglis": inglis, "kink": kink, "kgd-k": kgd_k, "kgd-m": kgd_m, "volume": volume,
 }
 NAMES = list(PROBLEMS)
 

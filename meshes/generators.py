@@ -238,7 +238,7 @@ def base_case(h=0.2, h_hole=0.02, h_path=0.04, path_band=0.5, h_cavity=0.05,
     radius, cavity = 0.1, ((1.25, -0.25), 0.5)
     h_path, path_band = _positive("h_path", h_path), _positive("path_band", path_band)
     h_cavity, cavity_band = _positive("h_cavity", h_cavity), _positive("cavity_band", cavity_band)
-    refine = [{"segment": [[radius, 0.0], [4.0, 0.0]], "h": h_path, "width": path_band},
+    refine = [{"segment": [[-2.5, 0.0], [4.0, 0.0]], "h": h_path, "width": path_band},
               {"disk": [list(cavity[0]), cavity[1]], "h": h_cavity, "width": cavity_band}]
     info = plate_with_hole(10.0, 5.0, h, hole_radius=radius, h_hole=h_hole, refine=refine)
     return info | {"cavity": cavity}

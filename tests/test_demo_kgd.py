@@ -68,7 +68,8 @@ def test_kgd_demo_volume_balance(kgd_run):
 
 def test_kgd_demo_tips_advance_by_the_increment(kgd_run):
     """Each wing is 0.5 m plus a whole number of increments; a tip advances after a
-    step iff its K_e ≥ 0.99 K_IC there (the rule of ``propagate``), and the critical tip
+    step iff its K_e ≥ 0.99 K_IC there (the rule of ``propagate`` with the demo's
+    K_e = K_IC condition in the toughness regime), and the critical tip
     always does. With two symmetric wings the final half-length would be
     0.5 + STEPS·increment; on this unstructured mesh the two K_e differ by 1–3 %, so
     one wing may skip a step, and l = length/2 is the mean of the wings."""
@@ -76,7 +77,7 @@ def test_kgd_demo_tips_advance_by_the_increment(kgd_run):
     rows = _rows(out)
     advances = 0
     for prev, r in zip(rows, rows[1:]):
-        n = sum(prev[f"Ke_{side}"] >= 0.99 for side in ("left", "right"))
+        n = sum(prev[f"ratio_{side}"] >= 0.99 for side in ("left", "right"))
         assert n >= 1
         assert r["length"] - prev["length"] == pytest.approx(n * INCREMENT, rel=1e-9)
         advances += n

@@ -62,6 +62,8 @@ def test_quantities_cover_the_documented_table(verification_rows):
         "kirsch": [f"σθ(1.05a, {t}°) λ={lam}" for lam in ("0.2", "0.8", "0.9") for t in (0, 45, 90)],
         "inglis": ["tension normal to the long axis", "tension along the long axis"],
         "kink": ["pure mode II", "β=30°", "β=45°"],
+        "kgd-k": ["l, worst step", "w(0), worst step", "p_net(0), worst step", "volume balance"],
+        "kgd-m": ["l, worst step", "w(0), worst step", "p_net(0), worst step", "volume balance"],
     }
     for name, needles in expected.items():
         if name not in verification.NAMES:
