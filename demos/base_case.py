@@ -27,7 +27,7 @@ and Delta-t-search counts), ParaView ``fields.xdmf`` and ``cut_XXXX``, ``field.p
 Fig. 13), ``pressure.png`` and ``pressure.csv`` (both injection pressures against time,
 Fig. 14), ``summary.json``.
 
-Run:  python demos/base_case.py [--out DIR] [--max-steps N]
+Run:  python demos/base_case.py [--out DIR] [--max-steps N] [--plot-only]
 Exit status 1 if a run fails (what was computed is kept, see the message).
 """
 
@@ -57,20 +57,17 @@ def _rows(path: Path) -> list[dict]:
         return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
 
 
-def _paths(out: Path) -> dict[str, np.ndarray]:
-    """Tip positions per step of each wing: label -> (n, 2)."""
-    with (out / "tips.csv").open() as f:
-        rows = list(csv.DictReader(f))
-    wings = {}
-    for r in rows:
-        wings.setdefault("left" if int(r["end"]) == 0 else "right", []).append((float(r["x"]), float(r["y"])))
-    return {k: np.array(v) for k, v in wings.items()}
+def _path(out: Path) -> np.ndarray:
+    """The HF polyline (n, 2) of the last solved step (``steps/state_XXXX.json``)."""
+    last = sorted((out / "steps").glob("state_*.json"))[-1]
+    return np.array(json.loads(last.read_text())["cracks"][0]["points"])
 
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("results/base_case"))
     ap.add_argument("--max-steps", type=int, default=None, help="stop earlier (smoke test)")
+    ap.add_argument("--plot-only", action="store_true", help="redraw the figures of the runs already in --out")
     args = ap.parse_args(argv)
     comm = MPI.COMM_WORLD
     say = print if comm.rank == 0 else (lambda *a, **k: None)
@@ -80,9 +77,12 @@ def main(argv=None) -> dict:
         with_cavity = _with_steps(with_cavity, args.max_steps)
     summaries, failed = {}, []
     for name, case in (("cavity", with_cavity), ("no_cavity", None)):
+        if args.plot_only:
+            summaries[name] = json.loads((args.out / name / "summary.json").read_text())
+            continue
         if case is None:  # as many steps as the cavity run took, for a like-for-like Fig. 14
             case = _with_steps(load_case(HERE / "base_case_no_cavity.toml"), max(summaries["cavity"]["steps"], 1))
-        say(f"== {case.name}: {case.description}")
+        say(f"== {case.name}: {case.case.description}")
         try:
             summaries[name] = driver.run_case(case, args.out / name)
         except driver.RunError as exc:
@@ -102,7 +102,7 @@ def main(argv=None) -> dict:
         io.write_table(args.out / "pressure.csv",
                        [{"run": n, "t": r["t"], "p_inj": r["p_inj"], "injected": r["injected"], "stored": r["stored"],
                          "leaked": r["leaked"]} for n, rows in runs.items() for r in rows])
-        paths = {f"{w} wing, {label[n]}": p for n in runs for w, p in _paths(args.out / n).items()}
+        paths = {label[n]: _path(args.out / n) for n in runs}
         cavities = [Cavity.circle(c.center, c.radius) for c in with_cavity.cavity]
         plot.plot_paths(args.out / "paths.png", paths, cavities,
                         bounds=(-2.0, -1.5, 3.0, 1.5), title="fracture paths (Fig. 13)")

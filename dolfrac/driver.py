@@ -454,5 +454,5 @@ def run_hydraulic(case, out_dir: Path, restart=None, progress: bool = True) -> d
         from dolfrac import plot
 
         plot.plot_state(setup.model, last["state"], out_dir / "field.png", field="syy", compression_positive=True,
-                        title=f"{case.name}: σy and the fracture path at t = {p_rows[-1]['t']:.3g} s")
+                        title=f"{case.name}, t = {p_rows[-1]['t']:.3g} s")
     return summary

@@ -127,3 +127,50 @@ def test_kgd_k_on_a_coarse_mesh():
         ref = analytic.kgd_toughness(r["t"], verification.E, verification.NU, 2e6, 1e-4)
         assert r["p_inj"] == pytest.approx(ref["p0"], rel=0.03)
         assert r["length"] / 2 == pytest.approx(ref["l"], rel=0.03)
+
+
+def test_local_symmetry_turns_an_overshooting_kink():
+    """A kink α = 40° after K_II,prev = −3 that leaves K_II = +1 at the new tip is turned
+    to α* = 40°·3/4 = 30° about the segment start (same length); a K_II of the same
+    sign, or one below 10 % of K_I, leaves the tip alone."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from dolfrac import enrichment as enr
+    from dolfrac import propagation as prop
+    from dolfrac.hydraulic import _local_symmetry
+    from dolfrac.levelset import Crack
+
+    start, d, L = np.array([0.5, 0.0]), np.array([1.0, 0.0]), 0.2
+    a = np.radians(40.0)
+    tip_x = start + L * np.array([np.cos(a), np.sin(a)])
+    geo = enr.Geometry([Crack([[-0.5, 0.0], start, tip_x], tip_start=False)])
+    hm = SimpleNamespace(k=0)
+    obstacles = prop.Obstacles((-5.0, -5.0, 5.0, 5.0), [], [])
+    es = SimpleNamespace(tips=geo.tips(), tip_h=[0.05])
+    kinks = {1: (a, -3e6, start, d, L)}
+    rec = {"es": es, "sifs": [{"KI": 5e6, "KII": 1e6}]}
+    assert _local_symmetry(hm, geo, rec, kinks, obstacles)
+    new = geo.cracks[0].points[-1]
+    assert np.degrees(np.arctan2(*(new - start)[::-1])) == pytest.approx(30.0, abs=1e-9)
+    assert np.linalg.norm(new - start) == pytest.approx(L, rel=1e-12)
+    for KII in (-1e6, 0.4e6):  # same sign; below 10 % of K_I
+        rec = {"es": SimpleNamespace(tips=geo.tips(), tip_h=[0.05]), "sifs": [{"KI": 5e6, "KII": KII}]}
+        assert not _local_symmetry(hm, geo, rec, kinks, obstacles)
+
+
+def test_moving_start_from_a_wellbore(tmp_path):
+    """``start = "moving"``: the HF through the wellbore starts as the M-vertex KGD of
+    its length, none of the fluid inside the hole, both tips one increment further;
+    the first step solves their advance with an exact volume balance."""
+    case = _wellbore_case("wellbore_moving")
+    case = case.model_copy(update={
+        "fluid": case.fluid.model_copy(update={"mu": 0.01, "Q_inj": 1e-3}),
+        "propagation": case.propagation.model_copy(update={"start": "moving", "max_steps": 0 + 1})})
+    s = driver.run_case(case, tmp_path, progress=False)
+    assert s["status"] == "completed" and s["tip_asymptote"] == "universal"
+    assert s["t_start"] > 0 and s["max_volume_balance_error"] < 1e-9
+    first = (tmp_path / "tips.csv").read_text().splitlines()[1:3]
+    xs = sorted(abs(float(r.split(",")[4])) for r in first)
+    assert xs == pytest.approx([0.5, 0.5], abs=1e-9)

@@ -294,3 +294,12 @@ def test_segment_cavity_hit():
     assert segment_cavity_hit(np.array([-1.0, 1.0]), np.array([3.0, 1.0]), cav) is None
     inside = np.array([1.1, 0.1])
     np.testing.assert_array_equal(segment_cavity_hit(inside, np.array([3.0, 0.0]), cav), inside)
+
+
+def test_straight_length_stops_at_the_first_kink():
+    c = Crack([[-1.0, 0.0], [0.0, 0.0], [0.1, 0.05], [0.2, 0.1]])
+    assert c.straight_length(-1) == pytest.approx(np.hypot(0.2, 0.1))
+    assert c.straight_length(0) == pytest.approx(1.0)
+    # a kink below the tolerance does not count
+    c = Crack([[0.0, 0.0], [1.0, 0.0], [2.0, 0.01]])
+    assert c.straight_length(-1) == pytest.approx(1.0 + np.hypot(1.0, 0.01))

@@ -127,3 +127,14 @@ def test_advance_cuts_at_cavity_and_boundary():
     assert ev == "left-domain" and q[0] == pytest.approx(3.01)
     q, ev, _ = propagation.advance(np.array([1.0, 0.5]), np.array([1.0, 0.0]), np.radians(90), 0.1, obs, 0.01)
     assert ev == "active" and q == pytest.approx([1.0, 0.6])
+
+
+def test_past_cavities():
+    from dolfrac.levelset import Cavity, Tip
+
+    cav = [Cavity.circle((1.25, -0.25), 0.5)]
+    right = Tip(np.array([0.4, 0.0]), np.array([1.0, 0.0]), 0, -1)
+    left = Tip(np.array([-0.4, 0.0]), np.array([-1.0, 0.0]), 0, 0)
+    assert not propagation.past_cavities(right, cav) and propagation.past_cavities(left, cav)
+    beyond = Tip(np.array([1.8, 0.6]), np.array([1.0, 0.0]), 0, -1)
+    assert propagation.past_cavities(beyond, cav)
