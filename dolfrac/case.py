@@ -641,7 +641,7 @@ class Propagation(_Section):
     tip_distance: Annotated[Num, Field(gt=0)] = 2.0
     start: Literal["closed", "moving"] = "closed"
     stop_past_cavities: StrictBool = False
-    dt_tol: Annotated[Num, Field(gt=0, lt=1)] = 0.01
+    dt_tol: Annotated[Num, Field(gt=0, lt=1)] = 0.003
 
 
 _PREFIX_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*")

@@ -127,7 +127,7 @@ class HydraulicModel:
     """
 
     def __init__(self, elastic: ElasticModel, fluid: Fluid, crack: int, injection, penalty: float | None = None,
-                 law=cubic_law, dt_tol: float = 0.01, options: dict | None = None,
+                 law=cubic_law, dt_tol: float = 0.003, options: dict | None = None,
                  residual_aperture: float = 1e-7, stabilization: float = 10.0,
                  tip: TipCondition = TipCondition()):
         self.el, self.fluid, self.k, self.injection = elastic, fluid, crack, np.asarray(injection, float)
@@ -320,12 +320,13 @@ class HydraulicModel:
 
     def advances(self, rec: dict, active: np.ndarray, increment: float) -> np.ndarray:
         """How far (m) each tip of a solved step advances next. LEFM: ``increment``
-        for every active tip within 1 % of critical. Universal: in proportion to the
+        for the critical tip and every active tip within 1 % of critical. Universal: in proportion to the
         tip speeds, the fastest tip by ``increment`` (tips slower than 10 % of it
         stay), so that tips moving together keep moving together; until a tip has
         moved (no speed yet), as LEFM."""
         r, V = rec["tip_ratios"], rec["tip_speeds"]
-        grow = active & (r >= 1 - 1e-2)
+        # the critical tip (within dt_tol of 1 by the Δt search) and any within 1 % of 1
+        grow = active & (r >= min(1 - 1e-2, np.max(np.where(active, r, -np.inf))))
         if self.tip.kind == "lefm" or not np.any(active & (V > 0)) or not rec["moved"]:
             return np.where(grow, increment, 0.0)
         frac = np.where(active, V, 0.0) / np.max(np.where(active, V, 0.0))
@@ -434,10 +435,24 @@ class HydraulicModel:
             f = ratio(dt)
         lo, hi = (dt, None) if f < 0 else (None, dt)
         f_lo = f_hi = f
-        # 2. the bracket: ×4 (÷4) from the converged end; a trial that fails even with
+        # 2. the bracket: first where the ratio would be 1 if it grew with the fracture
+        #    volume (exact for a toughness-dominated tip, K ∝ p ∝ V at fixed length),
+        #    then ×4 (÷4) from the converged end; a trial that fails even with
         #    continuation is retried nearer to it
+        V_old, Q = float(fs.samples[1].sum()), self.fluid.Q_inj
+        if abs(f) > self.dt_tol and f > -1:
+            dt_v = ((V_old + Q * dt) / (f + 1.0) - V_old) / Q
+            if dt / 16 < dt_v < 16 * dt:
+                f_v = ratio(dt_v)
+                if f_v is not None and f_v < 0 and (lo is None or dt_v > lo):
+                    lo, f_lo = dt_v, f_v
+                elif f_v is not None and f_v >= 0 and (hi is None or dt_v < hi):
+                    hi, f_hi = dt_v, f_v
         factor, n = 4.0, 0
-        while lo is None or hi is None:
+        def found() -> bool:
+            return abs(min(trials, key=lambda r: abs(r["ratio"] - 1.0))["ratio"] - 1.0) <= self.dt_tol
+
+        while (lo is None or hi is None) and not found():
             if lo is None and previous is not None and hi <= SUPERCRITICAL * dt_guess:
                 break  # K_e > K_IC already as Δt → 0: the tip grows at once (accepted below)
             n += 1
@@ -458,7 +473,7 @@ class HydraulicModel:
         # 3. Illinois (regula falsi) on Δt
         it = 0
         best = min(trials, key=lambda r: abs(r["ratio"] - 1.0))
-        supercritical = lo is None
+        supercritical = lo is None and not found()
         if supercritical:
             best = min(trials, key=lambda r: r["dt"])
         while not supercritical and abs(best["ratio"] - 1.0) > self.dt_tol and it < 40:
