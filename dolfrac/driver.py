@@ -342,9 +342,6 @@ def _hydraulic_model(case, setup: Setup):
     from dolfrac.hydraulic import Fluid, HydraulicModel
 
     p = case.propagation
-    if p.control != "toughness":
-        raise RunError(f"propagation.control = {p.control!r} is not available yet; use 'toughness' "
-                       "(the time increment of each step is found so that max K_e/K_IC = 1)")
     inj = np.asarray(case.injection_point(), float)
     geo = setup.geometry
     on = [k for k, c in enumerate(geo.cracks) if c.kind == "HF" and abs(c.signed_distance(inj[None])[0]) < 1e-9]
@@ -356,7 +353,7 @@ def _hydraulic_model(case, setup: Setup):
     if kind == "auto":
         kind = "lefm" if _Km(case, setup) >= 4 else "universal"
     return HydraulicModel(setup.model, Fluid(f.mu, f.Q_inj, f.C_L), on[0], inj, dt_tol=p.dt_tol,
-                          tip=TipCondition(kind, p.tip_distance))
+                          tip=TipCondition(kind, p.tip_distance), control=p.control)
 
 
 def run_hydraulic(case, out_dir: Path, restart=None, progress: bool = True) -> dict:
@@ -378,7 +375,7 @@ def run_hydraulic(case, out_dir: Path, restart=None, progress: bool = True) -> d
         (out_dir / "steps").mkdir(parents=True, exist_ok=True)
         dio.write_json(out_dir / "case.json", case.model_dump(mode="json"))
     writer = dio.FieldWriter(out_dir, setup.model) if case.output.xdmf else _NoWriter()
-    summary = {"case": case.name, "kind": case.kind, "status": "running", "steps": 0, "control": "toughness",
+    summary = {"case": case.name, "kind": case.kind, "status": "running", "steps": 0, "control": hm.control,
                "tip_asymptote": hm.tip.kind,
                "K_m": _Km(case, setup),
                "cells": setup.model.md.mesh.topology.index_map(2).size_global,

@@ -123,15 +123,22 @@ class HydraulicModel:
     ``residual_aperture`` w_r (m) of closed walls in the flow law
     (``lubrication.hydraulic_aperture``); ``stabilization`` β of the pressure
     stabilisation β h³/E' (``lubrication.fluid_terms``); ``tip``: the propagation
-    condition (``asymptote.TipCondition``); ``dt_tol``: |ratio − 1| accepted.
+    condition (``asymptote.TipCondition``); ``dt_tol``: |ratio − 1| accepted;
+    ``control``: ``"toughness"`` (Δt for which the tips are critical) or
+    ``"mass-balance"`` (every active tip advances each step, Δt from the global mass
+    balance, ``_mass_balance_dt``; the first step, the breakdown of the initial
+    crack, still by the tip condition).
     """
 
     def __init__(self, elastic: ElasticModel, fluid: Fluid, crack: int, injection, penalty: float | None = None,
                  law=cubic_law, dt_tol: float = 0.003, options: dict | None = None,
                  residual_aperture: float = 1e-7, stabilization: float = 10.0,
-                 tip: TipCondition = TipCondition()):
+                 tip: TipCondition = TipCondition(), control: str = "toughness"):
         self.el, self.fluid, self.k, self.injection = elastic, fluid, crack, np.asarray(injection, float)
         self.law, self.dt_tol, self.tip = law, dt_tol, tip
+        if control not in ("toughness", "mass-balance"):
+            raise ValueError(f"propagation.control: must be 'toughness' or 'mass-balance' (got {control!r})")
+        self.control = control
         if residual_aperture <= 0:
             raise ValueError(f"residual_aperture: must be > 0 (got {residual_aperture})")
         self.residual_aperture = float(residual_aperture)
@@ -155,20 +162,27 @@ class HydraulicModel:
                                  fluid_points=[(self.k, self.injection)], pressure_scale=m.material.E_prime,
                                  holes=m.md.holes)
 
-    def problem(self, es: enr.EnrichedSpace):
-        """The coupled problem on ``es`` (Δt a Constant): (problem, dt constant, state)."""
+    def problem(self, es: enr.EnrichedSpace, frozen_pressure: bool = False):
+        """The coupled problem on ``es`` (Δt a Constant): (problem, dt constant, state).
+        ``frozen_pressure``: the fluid dofs are pinned (at ``pin_values``): elasticity
+        under a given pressure, the lubrication rows dropped."""
         m = self.el
         cm = es.cmesh
         u_bg, w, sigma_cut, F_bg, F_cut = m.fields(es)
         dt = fem.Constant(cm, 1.0)
-        self.w_res = fem.Constant(cm, self.residual_aperture)
+        w_res = fem.Constant(cm, self.residual_aperture)
         _, _, dS = el.cut_measures(es)
         F_cut = F_cut + fluid_terms(es, w, ufl.TestFunction(es.W), dS, dt, fem.Constant(cm, self.fluid.mu),
-                                    fem.Constant(cm, self.penalty), self.law, self.w_res,
+                                    fem.Constant(cm, self.penalty), self.law, w_res,
                                     stab=fem.Constant(cm, self.stabilization * m.bg.hmin**3 / m.material.E_prime))
-        pb = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, slv.dirichlet_dofs(es, m.constrained_nodes),
+        pins = slv.dirichlet_dofs(es, m.constrained_nodes)
+        if frozen_pressure:
+            im, bs = es.columns.blocks[2]
+            pins = np.union1d(pins, es.columns.global_indices(2)[: im.size_local * bs]).astype(PETSc.IntType)
+        pb = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, pins,
                                  prefix=m.prefix + "hf_", options={**self.options, **m.petsc_options})
         pb.rhs_extra = pb.x.duplicate()
+        pb.w_res = w_res  # the residual aperture of this problem's flow law (``_first_solve``)
         self._wellbore_wall(es, pb)
         return pb, dt, State(es, u_bg, w, pb, m.sigma_bg, sigma_cut)
 
@@ -319,12 +333,15 @@ class HydraulicModel:
         return ratios, speeds
 
     def advances(self, rec: dict, active: np.ndarray, increment: float) -> np.ndarray:
-        """How far (m) each tip of a solved step advances next. LEFM: ``increment``
+        """How far (m) each tip of a solved step advances next. Mass-balance control:
+        ``increment`` for every active tip. LEFM: ``increment``
         for the critical tip and every active tip within 1 % of critical. Universal: in proportion to the
         tip speeds, the fastest tip by ``increment`` (tips slower than 10 % of it
         stay), so that tips moving together keep moving together; until a tip has
         moved (no speed yet), as LEFM."""
         r, V = rec["tip_ratios"], rec["tip_speeds"]
+        if self.control == "mass-balance":
+            return np.where(active, increment, 0.0)
         # the critical tip (within dt_tol of 1 by the Δt search) and any within 1 % of 1
         grow = active & (r >= min(1 - 1e-2, np.max(np.where(active, r, -np.inf))))
         if self.tip.kind == "lefm" or not np.any(active & (V > 0)) or not rec["moved"]:
@@ -333,20 +350,25 @@ class HydraulicModel:
         return np.where(frac >= 0.1, increment * frac, 0.0)
 
     # -- the time control -----------------------------------------------------------
+    def _carry(self, es, pb, previous) -> None:
+        """pb.x ← the previous step's solution ``previous`` = (space, x, σ of its fluid
+        nodes) carried over (``EnrichedSpace.transfer``, the pressure interpolated in σ,
+        held at its end values beyond them)."""
+        old, x_old, sigma_old = previous
+        es.transfer(old, x_old, pb.x)
+        if es.comm.rank == 0:
+            fo, fn = old.fluid, es.fluid
+            p_old = x_old.getValues(old.columns.global_indices(2)[fo.dof[self.k]].astype(PETSc.IntType))
+            p = np.interp(self.sigma(es.geo, fn.node_x(self.k)), sigma_old, p_old)
+            pb.x.setValues(es.columns.global_indices(2)[fn.dof[self.k]].astype(PETSc.IntType), p)
+        pb.x.assemble()
+
     def _first_solve(self, es, pb, previous) -> None:
         """The first Newton solve on a space (Δt set): from the previous step's
-        solution ``previous`` = (space, x, σ of its fluid nodes) carried over (``EnrichedSpace.transfer``,
-        the pressure interpolated in σ), else, or if that fails, from a closed crack
+        solution carried over (``_carry``), else, or if that fails, from a closed crack
         by a homotopy in the residual aperture, from 10⁻³ h_min down to its value."""
         if previous is not None:
-            old, x_old, sigma_old = previous
-            es.transfer(old, x_old, pb.x)
-            if es.comm.rank == 0:
-                fo, fn = old.fluid, es.fluid
-                p_old = x_old.getValues(old.columns.global_indices(2)[fo.dof[self.k]].astype(PETSc.IntType))
-                p = np.interp(self.sigma(es.geo, fn.node_x(self.k)), sigma_old, p_old)
-                pb.x.setValues(es.columns.global_indices(2)[fn.dof[self.k]].astype(PETSc.IntType), p)
-            pb.x.assemble()
+            self._carry(es, pb, previous)
             try:
                 pb.solve()
                 return
@@ -355,11 +377,35 @@ class HydraulicModel:
         pb.x.zeroEntries()
         try:
             for w_r in np.geomspace(1e-3 * self.el.bg.hmin, self.residual_aperture, 4)[:-1]:
-                self.w_res.value = w_r
+                pb.w_res.value = w_r
                 pb.solve()
         finally:
-            self.w_res.value = self.residual_aperture
+            pb.w_res.value = self.residual_aperture
         pb.solve()
+
+    def _mass_balance_dt(self, es, pb, fs: FluidState, previous) -> float:
+        """Δt of the mass-balance control: the time to inject what the new geometry
+        holds at the previous step's pressure, Δt = (V(p_n) − V_n + ΔL(Δt))/Q_inj
+        (fixed point in the leak-off), V(p_n) from elasticity with the pressure frozen
+        at p_n carried over (``_carry``)."""
+        fro, _, state = self.problem(es, frozen_pressure=True)
+        try:
+            self._carry(es, fro, previous)
+            r0 = fro.x.getOwnershipRange()[0]
+            fluid = np.isin(fro.pinned, es.columns.global_indices(2))
+            fro.pin_values = np.where(fluid, fro.x.array_r[fro.pinned - r0], 0.0)
+            fro.solve()
+            V = float(self.opening_samples(es, state.w)[1].sum())
+        finally:
+            fro.destroy()
+        V_old, Q = float(fs.samples[1].sum()), self.fluid.Q_inj
+        if V <= V_old:
+            raise slv.SolveError(f"mass-balance control: the advanced fracture holds {V:.4g} m² at the previous "
+                                 f"pressure, not more than the {V_old:.4g} m² already stored", 0, [])
+        dt = (V - V_old) / Q
+        for _ in range(3):
+            dt = (V - V_old + self._sources(pb, es, fs, dt)) / Q
+        return dt
 
     def step(self, geo: enr.Geometry, fs: FluidState, dt_guess: float, active: list[bool],
              previous: tuple | None = None) -> dict:
@@ -426,6 +472,10 @@ class HydraulicModel:
                                   f"{last['dt']:.4g} s: {last['error']})", 0, last["residuals"])
 
         t0 = time.perf_counter()
+        if self.control == "mass-balance" and previous is not None:
+            # fixed increment, Δt from the global mass balance, K_IC unused
+            solve_at(self._mass_balance_dt(es, pb, fs, previous))
+            return self._record(es, pb, state, trials[-1], trials, failures, False, advance, t0)
         # 1. a first converged trial: the guess, cut by 4 until Newton converges
         dt, f = dt_guess, ratio(dt_guess)
         while f is None:
@@ -505,6 +555,9 @@ class HydraulicModel:
         if best is not trials[-1]:
             ratio(best["dt"])
             best = trials[-1]
+        return self._record(es, pb, state, best, trials, failures, supercritical, advance, t0)
+
+    def _record(self, es, pb, state, best, trials, failures, supercritical, advance, t0) -> dict:
         samples = self.opening_samples(es, state.w)
         volume = float(samples[1].sum())
         w_inj = float(self.aperture_at(samples, 0.0, outside=None))  # at a crack mouth: the first sample

@@ -56,7 +56,8 @@ class EnrichedProblem:
 
     ``u_bg`` (Function on bg.V) and ``w`` (Function on es.W) are the coefficient
     fields the forms were written in; ``pinned`` are constrained columns (global
-    indices of U owned by this rank), e.g. from ``dirichlet_dofs``.
+    indices of U owned by this rank), e.g. from ``dirichlet_dofs``, held at
+    ``pin_values`` (zero unless set; start from x = those values).
     """
 
     def __init__(self, es, F_bg, F_cut, u_bg: fem.Function, w: fem.Function,
@@ -93,6 +94,7 @@ class EnrichedProblem:
         self.K = None
         self._assemble_K(self.x)
         self.pinned = self._with_void_dofs(np.asarray(pinned, dtype=PETSc.IntType))
+        self.pin_values = np.zeros(len(self.pinned))  # F_i = U_i − value on the pinned dofs
         self._apply_pins(self.K)
         self._K_current = True  # K holds the Jacobian at self.x (reused once if linear)
         self.snes = PETSc.SNES().create(es.comm)
@@ -195,9 +197,8 @@ class EnrichedProblem:
         for j, b, scale in self.column_loads:
             f.axpy(scale * self._column_value(x, j), b)
         r0 = f.getOwnershipRange()[0]
-        xi = x.array_r[self.pinned - r0]
         fa = f.array
-        fa[self.pinned - r0] = xi
+        fa[self.pinned - r0] = x.array_r[self.pinned - r0] - self.pin_values
 
     def _J(self, snes, x, J, Pm):
         if self.linear and self._K_current:

@@ -53,11 +53,30 @@ def test_impossible_case_fails_cleanly(tmp_path):
     assert summary["status"] == "failed" and "Newton failures" in summary["error"]
 
 
-def test_unsupported_controls_name_the_field(tmp_path):
+def test_mass_balance_control(tmp_path):
+    """``control = "mass-balance"``: after the breakdown step, every tip advances by
+    the increment each step and Δt is the time to inject what the advanced crack holds
+    at the previous pressure (K_IC unused). The output says which control ran; the
+    balance is exact; Δt matches (V(p_n) − V_n)/Q_inj, so the wellbore pressure stays
+    at its breakdown value while K_e/K_IC grows past 1 (the toughness control lets it
+    fall as the KGD does)."""
     case = _kgd_case("kgd_mb")
-    case = case.model_copy(update={"propagation": case.propagation.model_copy(update={"control": "mass-balance"})})
-    with pytest.raises(driver.RunError, match="propagation.control"):
-        driver.run_case(case, tmp_path, progress=False)
+    case = case.model_copy(update={"propagation": case.propagation.model_copy(update={"control": "mass-balance",
+                                                                                      "max_steps": 3})})
+    s = driver.run_case(case, tmp_path, progress=False)
+    assert s["status"] == "completed" and s["control"] == "mass-balance"
+    assert s["max_volume_balance_error"] < 1e-9
+    assert sorted(abs(t["position"][0]) for t in s["tips"]) == pytest.approx([0.8, 0.8], abs=1e-3)
+    lines = (tmp_path / "pressure.csv").read_text().splitlines()
+    rows = [dict(zip(lines[0].split(","), map(float, r.split(",")))) for r in lines[1:]]
+    p0 = rows[0]["p_inj"]
+    assert all(r["p_inj"] == pytest.approx(p0, rel=0.01) for r in rows)
+    ratios = [r["tip_ratio"] for r in rows]
+    assert ratios[0] == pytest.approx(1.0, abs=0.003) and all(b > a for a, b in zip(ratios[1:], ratios[2:]))
+    assert ratios[-1] > 1.1
+
+
+def test_bad_injection_point_names_the_field(tmp_path):
     bad = _kgd_case("kgd_inj")
     bad = bad.model_copy(update={"fluid": bad.fluid.model_copy(update={"injection_point": (0.0, 1.0)})})
     with pytest.raises(driver.RunError, match="fluid.injection_point"):
