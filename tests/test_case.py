@@ -99,7 +99,7 @@ def test_base_case_geometry_and_injection_point_default():
     assert case.wellbore() == ((0.0, 0.0), 0.1)
     assert case.injection_point() == (0.0, 0.0)
     assert case.propagation.max_steps == 40 and case.propagation.control == "toughness"
-    assert case.propagation.dt_tol == 0.01
+    assert case.propagation.dt_tol == 0.003 and case.propagation.tip_asymptote == "auto"
 
 
 def test_case_is_frozen():
