@@ -1,21 +1,23 @@
-"""Fluid-driven fracture: the coupled elasticity–lubrication step and the K_e = K_IC
-time control.
+"""Fluid-driven fracture: the coupled elasticity–lubrication step and its time control.
 
-One step, for the current crack geometry (the tips have just advanced by the fixed
-increment): find the time increment Δt for which the largest K_e/K_IC over the active
-tips is 1 (within ``dt_tol``), each trial Δt being one monolithic Newton solve (SNES)
-of elasticity (Eq. (5)) + lubrication (Eq. (6)) for [u_std, enriched, p].
+One step, for the current crack geometry (the tips have just advanced): find the time
+increment Δt for which the largest propagation ratio over the active tips is 1
+(within ``dt_tol``): K_e/K_IC, or the aperture near the tip over the universal tip
+asymptote (``asymptote.TipCondition``). Each trial Δt is one monolithic Newton solve
+(SNES) of elasticity (Eq. (5)) + lubrication (Eq. (6)) for [u_std, enriched, p].
 Mass is conserved exactly by construction: the old stored volume enters as a vector
 on the new fluid nodes computed from samples of the old aperture (the old crack is a
 prefix of the new one), so injected = stored + leaked to the solver tolerance.
 Arc lengths σ are measured from the injection point (negative towards the first point
 of the polyline), so that growth at either end leaves them unchanged.
 
-The Δt search: bracket (×4 from the first converged trial), then Illinois regula falsi.
-Each trial starts from the nearest converged one (secant predictor); a Newton failure
-is approached by continuation in Δt. A K_e that jumps over K_IC (a closed tip under
-shear that opens) or is above it already as Δt → 0 (a tip that lagged a step) gives a
-supercritical step at that Δt (``supercritical`` in the record).
+The Δt search: a first trial at the last Δt, a second where the ratio would be 1 if it
+grew with the fracture volume, a bracket (×4), then Illinois regula falsi. Each trial
+starts from the nearest converged one (secant predictor); a Newton failure is
+approached by continuation in Δt. A ratio that jumps over 1 (a closed tip under shear
+that opens) or is above it already as Δt → 0 (a tip that lagged a step) gives a
+supercritical step at that Δt (``supercritical`` in the record). The alternative
+``control = "mass-balance"`` takes Δt from the global mass balance instead.
 """
 
 from __future__ import annotations
@@ -33,14 +35,16 @@ from petsc4py import PETSc
 from dolfrac import analytic
 from dolfrac import enrichment as enr
 from dolfrac import propagation as prop
-from dolfrac.asymptote import TipCondition, tip_speed, universal_aperture
 from dolfrac import solver as slv
+from dolfrac.asymptote import TipCondition, tip_speed, universal_aperture
 from dolfrac.fluid import arc_length, carter_leakoff, point_at
 from dolfrac.forms import elasticity as el
 from dolfrac.forms.lubrication import cubic_law, fluid_terms
 from dolfrac.mechanics import ElasticModel, State
 
 
+ACCEPT = 0.01  # |ratio − 1| accepted when the search cannot get within dt_tol (the bracket
+# has shrunk below 10⁻³ Δt, or 40 iterations)
 MAX_FAILURES = 30  # Newton failures allowed in one step's Δt search (continuation included)
 SUPERCRITICAL = 1e-3  # after the first step, K_e > K_IC at Δt ≤ this × the guess (the last
 # Δt): the step takes that Δt (a tip that lagged a step behind the other one on a mesh
@@ -123,7 +127,8 @@ class HydraulicModel:
     ``residual_aperture`` w_r (m) of closed walls in the flow law
     (``lubrication.hydraulic_aperture``); ``stabilization`` β of the pressure
     stabilisation β h³/E' (``lubrication.fluid_terms``); ``tip``: the propagation
-    condition (``asymptote.TipCondition``); ``dt_tol``: |ratio − 1| accepted;
+    condition (``asymptote.TipCondition``); ``dt_tol``: the |ratio − 1| aimed at (up to
+    ``ACCEPT`` is accepted where the ratio is not resolved finer);
     ``control``: ``"toughness"`` (Δt for which the tips are critical) or
     ``"mass-balance"`` (every active tip advances each step, Δt from the global mass
     balance, ``_mass_balance_dt``; the first step, the breakdown of the initial
@@ -457,7 +462,7 @@ class HydraulicModel:
                            "sifs": sifs, "tip_ratios": tr, "tip_speeds": speeds, "x": pb.x.copy()})
 
         def ratio(dt: float) -> float | None:
-            """K_e/K_IC − 1 at Δt, None if Newton fails even with continuation."""
+            """The largest tip ratio − 1 at Δt, None if Newton fails even with continuation."""
             try:
                 solve_at(dt)
             except slv.SolveError:
@@ -507,9 +512,9 @@ class HydraulicModel:
                 break  # K_e > K_IC already as Δt → 0: the tip grows at once (accepted below)
             n += 1
             if n > 30:
-                end = (f"K_e/K_IC = {f_lo + 1:.3g} at Δt = {lo:.3g} s" if hi is None
-                       else f"K_e/K_IC = {f_hi + 1:.3g} at Δt = {hi:.3g} s")
-                raise no_step(f"no Δt brackets K_e = K_IC ({end})")
+                end = (f"tip ratio {f_lo + 1:.3g} at Δt = {lo:.3g} s" if hi is None
+                       else f"tip ratio {f_hi + 1:.3g} at Δt = {hi:.3g} s")
+                raise no_step(f"no Δt brackets a critical tip ({self.tip.kind} condition; {end})")
             dt = lo * factor if hi is None else hi / factor
             f = ratio(dt)
             if f is None:
@@ -521,7 +526,7 @@ class HydraulicModel:
             else:
                 hi, f_hi = dt, f
         # 3. Illinois (regula falsi) on Δt
-        it = 0
+        it, limit = 0, max(ACCEPT, self.dt_tol)
         best = min(trials, key=lambda r: abs(r["ratio"] - 1.0))
         supercritical = lo is None and not found()
         if supercritical:
@@ -544,13 +549,16 @@ class HydraulicModel:
                 f_hi *= 0.5
             best = min(trials, key=lambda r: abs(r["ratio"] - 1.0))
             it += 1
-            if hi - lo <= 1e-6 * hi and abs(best["ratio"] - 1.0) > self.dt_tol:
-                # K_e jumps over K_IC: a closed tip under shear (K_II ≠ 0) opens at Δt = hi
+            err = abs(best["ratio"] - 1.0)
+            if hi - lo <= 1e-3 * hi and err <= limit:
+                break  # the ratio is as close to 1 as the solve resolves it
+            if hi - lo <= 1e-6 * hi and err > self.dt_tol:
+                # the ratio jumps over 1: a closed tip under shear (K_II ≠ 0) opens at Δt = hi
                 supercritical = True
                 best = next(t for t in trials if t["dt"] == hi)
-        if not supercritical and abs(best["ratio"] - 1.0) > self.dt_tol:
-            raise slv.SolveError(f"Δt search did not reach K_e = K_IC within {self.dt_tol:.0%} "
-                                 f"(best K_e/K_IC = {best['ratio']:.4f})", 0, [])
+        if not supercritical and abs(best["ratio"] - 1.0) > limit:
+            raise slv.SolveError(f"Δt search did not reach a critical tip within {limit:.1%} "
+                                 f"(best ratio {best['ratio']:.4f}, {self.tip.kind} condition)", 0, [])
         # re-solve at the best Δt if it is not the last trial (fields must match)
         if best is not trials[-1]:
             ratio(best["dt"])
