@@ -339,8 +339,8 @@ class HydraulicModel:
 
     def advances(self, rec: dict, active: np.ndarray, increment: float) -> np.ndarray:
         """How far (m) each tip of a solved step advances next. Mass-balance control:
-        ``increment`` for every active tip. LEFM: ``increment``
-        for the critical tip and every active tip within 1 % of critical. Universal: in proportion to the
+        ``increment`` for every active tip. LEFM: ``increment`` for the critical tip
+        and every active tip within 1 % of critical. Universal: in proportion to the
         tip speeds, the fastest tip by ``increment`` (tips slower than 10 % of it
         stay), so that tips moving together keep moving together; until a tip has
         moved (no speed yet), as LEFM."""
@@ -503,10 +503,10 @@ class HydraulicModel:
                     lo, f_lo = dt_v, f_v
                 elif f_v is not None and f_v >= 0 and (hi is None or dt_v < hi):
                     hi, f_hi = dt_v, f_v
-        factor, n = 4.0, 0
         def found() -> bool:
             return abs(min(trials, key=lambda r: abs(r["ratio"] - 1.0))["ratio"] - 1.0) <= self.dt_tol
 
+        factor, n = 4.0, 0
         while (lo is None or hi is None) and not found():
             if lo is None and previous is not None and hi <= SUPERCRITICAL * dt_guess:
                 break  # K_e > K_IC already as Δt → 0: the tip grows at once (accepted below)
