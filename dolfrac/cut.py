@@ -84,30 +84,28 @@ def barycentric(tri: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.concatenate([1.0 - l12.sum(axis=2, keepdims=True), l12], axis=2)
 
 
-def _segment_clip(tri: np.ndarray, p: np.ndarray, q: np.ndarray, tol: float) -> float:
-    """Length fraction of the segment p→q inside the closed triangle tri (3, 2)."""
-    t0, t1 = 0.0, 1.0
+def segment_clip(tri: np.ndarray, p: np.ndarray, q: np.ndarray, tol: np.ndarray) -> np.ndarray:
+    """Length fractions (n, m) of the segments p→q (m, 2) inside the closed triangles
+    tri (n, 3, 2), each edge pushed out by tol (n,) times its length (Liang–Barsky)."""
+    n, m = len(tri), len(p)
+    t0, t1 = np.zeros((n, m)), np.ones((n, m))
+    outside = np.zeros((n, m), dtype=bool)
     d = q - p
+    orient = np.sign(triangle_area(tri))[:, None]
     for i in range(3):
-        a, b = tri[i], tri[(i + 1) % 3]
-        e = b - a
-        n = np.array([e[1], -e[0]])  # outward for counter-clockwise triangles
-        if triangle_area(tri[None])[0] < 0:
-            n = -n
-        num = -(p - a) @ n + tol * np.linalg.norm(e)
-        den = d @ n
-        if abs(den) < 1e-300:
-            if num < 0:
-                return 0.0
-            continue
-        t = num / den
-        if den > 0:
-            t1 = min(t1, t)
-        else:
-            t0 = max(t0, t)
-        if t0 >= t1:
-            return 0.0
-    return t1 - t0
+        a = tri[:, i]
+        e = tri[:, (i + 1) % 3] - a
+        nrm = np.stack([e[:, 1], -e[:, 0]], axis=1) * orient  # outward (n, 2)
+        num = -np.einsum("nmk,nk->nm", p[None, :, :] - a[:, None, :], nrm) \
+            + (tol * np.linalg.norm(e, axis=1))[:, None]
+        den = nrm @ d.T
+        par = np.abs(den) < 1e-300
+        outside |= par & (num < 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = num / np.where(par, 1.0, den)
+        t1 = np.where(~par & (den > 0), np.minimum(t1, t), t1)
+        t0 = np.where(~par & (den < 0), np.maximum(t0, t), t0)
+    return np.where(outside, 0.0, np.maximum(t1 - t0, 0.0))
 
 
 def _split(poly: np.ndarray, f: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -282,10 +280,9 @@ def classify(cells_x: np.ndarray, cracks: list[Crack], cavities: list[Cavity], t
         cand = np.nonzero(np.abs(phi_c) <= diam)[0]
         touched = np.zeros(n, dtype=bool)
         a, b = crack.segments
-        for c in cand:
-            tol = GEOM_TOL * diam[c]
-            touched[c] = any(_segment_clip(cells_x[c], a[s], b[s], tol) * np.linalg.norm(b[s] - a[s]) > tol
-                             for s in range(len(a)))
+        tol = GEOM_TOL * diam[cand]
+        frac = segment_clip(cells_x[cand], a, b, tol)
+        touched[cand] = np.any(frac * np.linalg.norm(b - a, axis=1)[None, :] > tol[:, None], axis=1)
         piece.append(touched)
         sides = np.zeros((n, 2))
         sides[np.arange(n), (phi_c > 0).astype(int)] = area
@@ -322,12 +319,11 @@ def crack_lines(crack: Crack, tri: np.ndarray) -> list[tuple[np.ndarray, float]]
     tol = GEOM_TOL * h
     out = []
     a, b = crack.segments
-    for s in range(len(a)):
-        L = np.linalg.norm(b[s] - a[s])
-        if _segment_clip(tri, a[s], b[s], tol) * L > tol:
-            d = (b[s] - a[s]) / L
-            n = np.array([-d[1], d[0]])
-            out.append((n, n @ a[s]))
+    L = np.linalg.norm(b - a, axis=1)
+    for s in np.nonzero(segment_clip(tri[None], a, b, np.array([tol]))[0] * L > tol)[0]:
+        d = (b[s] - a[s]) / L[s]
+        n = np.array([-d[1], d[0]])
+        out.append((n, n @ a[s]))
     return out
 
 

@@ -158,6 +158,7 @@ class HydraulicModel:
                         "snes_divergence_tolerance": 1e6, "snes_linesearch_type": "basic",
                         **(options or {})}
         self.gauss = basix.make_quadrature(basix.CellType.interval, 4)
+        self._affine: bool | None = None  # is the elastic law affine (``problem``)?
 
     # -- one geometry -------------------------------------------------------------
     def space(self, geo: enr.Geometry) -> enr.EnrichedSpace:
@@ -177,14 +178,18 @@ class HydraulicModel:
         dt = fem.Constant(cm, 1.0)
         w_res = fem.Constant(cm, self.residual_aperture)
         _, _, dS = el.cut_measures(es)
-        F_cut = F_cut + fluid_terms(es, w, ufl.TestFunction(es.W), dS, dt, fem.Constant(cm, self.fluid.mu),
+        F_fluid = fluid_terms(es, w, ufl.TestFunction(es.W), dS, dt, fem.Constant(cm, self.fluid.mu),
                                     fem.Constant(cm, self.penalty), self.law, w_res,
                                     stab=fem.Constant(cm, self.stabilization * m.bg.hmin**3 / m.material.E_prime))
         pins = slv.dirichlet_dofs(es, m.constrained_nodes)
         if frozen_pressure:
             im, bs = es.columns.blocks[2]
             pins = np.union1d(pins, es.columns.global_indices(2)[: im.size_local * bs]).astype(PETSc.IntType)
-        pb = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, pins,
+        if self._affine is None:  # the elastic law: checked once (a law is the same at every step)
+            self._affine = slv.is_affine(F_bg, u_bg) and slv.is_affine(F_cut, w)
+        if not self._affine:
+            F_cut, F_fluid = F_cut + F_fluid, None
+        pb = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, pins, F_nonlinear=F_fluid,
                                  prefix=m.prefix + "hf_", options={**self.options, **m.petsc_options})
         pb.rhs_extra = pb.x.duplicate()
         pb.w_res = w_res  # the residual aperture of this problem's flow law (``_first_solve``)
@@ -609,20 +614,24 @@ def _local_symmetry(hm: HydraulicModel, geo: enr.Geometry, rec: dict, kinks: dic
 
 def moving_start(hm: HydraulicModel, geo: enr.Geometry, obstacles: prop.Obstacles, increment: float) -> FluidState:
     """Start a run from a fracture already propagating in the viscosity regime, not
-    from a closed crack: the HF of half-length l (the mean distance of its tips from
-    the injection point) holds the M-vertex KGD opening of the same l at its time t0
-    (``analytic.kgd_viscosity_opening``; none of it inside a meshed hole), and each
-    active tip is moved ``increment`` straight on, so that the first step solves a
-    moving tip (``geo`` is changed in place). Filling a closed crack with a viscous
-    fluid without a lag would instead suck the tips shut while the fluid front
-    crawls towards them. Returns the initial ``FluidState``."""
+    from a closed crack: each wing of the HF (an active tip; l the mean distance of the
+    active tips from the injection point) holds the M-vertex KGD opening of half-length
+    l at its time t0, for the rate Q_inj shared by the wings, i.e. a KGD of total rate
+    2Q_inj/(number of wings) (``analytic.kgd_viscosity_opening``; none of it inside a
+    meshed hole), and each active tip is moved ``increment`` straight on, so that the
+    first step solves a moving tip (``geo`` is changed in place). Filling a closed
+    crack with a viscous fluid without a lag would instead suck the tips shut while the
+    fluid front crawls towards them. Returns the initial ``FluidState``."""
     mat, f = hm.el.material, hm.fluid
-    l = float(np.mean([abs(s) for s in hm.fronts(geo).values()]))
-    m = analytic.kgd_viscosity(1.0, mat.E, mat.nu, f.mu, f.Q_inj)  # l ∝ t^(2/3)
-    t0 = float((l / m["l"]) ** 1.5)
-    fs = FluidState.holding(hm, geo, t0, lambda s: analytic.kgd_viscosity_opening(s, t0, mat.E, mat.nu, f.mu,
-                                                                                 f.Q_inj))
     crack = geo.cracks[hm.k]
+    fronts = [abs(s) for e, s in hm.fronts(geo).items() if crack.state[e] == "active"]
+    if not fronts:
+        raise ValueError("propagation.start = 'moving': the hydraulic fracture has no active tip")
+    l = float(np.mean(fronts))
+    Q = 2.0 * f.Q_inj / len(fronts)
+    m = analytic.kgd_viscosity(1.0, mat.E, mat.nu, f.mu, Q)  # l ∝ t^(2/3)
+    t0 = float((l / m["l"]) ** 1.5)
+    fs = FluidState.holding(hm, geo, t0, lambda s: analytic.kgd_viscosity_opening(s, t0, mat.E, mat.nu, f.mu, Q))
     for tip in geo.tips():
         e = 0 if tip.end == 0 else 1
         if tip.crack == hm.k and crack.state[e] == "active":

@@ -46,6 +46,7 @@ class State:
     sigma_bg: Callable
     sigma_cut: Callable
     timings: dict = field(default_factory=dict)
+    sif_evaluator: SIFEvaluator | None = None  # built on the first ``sifs`` (its forms serve every re-solve)
 
 
 class ElasticModel:
@@ -127,14 +128,16 @@ class ElasticModel:
         the domain, and a kink inside it spoils K_II). The reported K is that of the
         largest radius; ``spread`` is the largest relative deviation between radii."""
         es = state.es
-        ev = SIFEvaluator(es, self.material, state.u_bg, state.w, state.sigma_bg, state.sigma_cut,
-                          face_pressure=self.loads.face_pressure)
+        if state.sif_evaluator is None:
+            state.sif_evaluator = SIFEvaluator(es, self.material, state.u_bg, state.w, state.sigma_bg,
+                                               state.sigma_cut, face_pressure=self.loads.face_pressure)
+        ev = state.sif_evaluator
         out = []
         for t, tip in enumerate(es.tips):
             h = es.tip_h[t]
             straight = es.geo.cracks[tip.crack].straight_length(tip.end)
             R_max = min(r_max * h, 0.9 * self._clearance(es.geo, tip), max(0.9 * straight, 2.0 * h))
-            rows = [{"R": f * R_max, **ev.evaluate(tip, f * R_max)} for f in radii]
+            rows = ev.evaluate(tip, [f * R_max for f in radii])
             KI = np.array([r["KI"] for r in rows])
             ref = max(abs(KI[-1]), 1e-300)
             out.append({"tip": t, "crack": tip.crack, "end": tip.end, "position": tip.position.tolist(),

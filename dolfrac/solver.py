@@ -51,6 +51,13 @@ def set_options(prefix: str, options: dict) -> None:
         opts[f"{prefix}{k}"] = v
 
 
+def is_affine(F, u: fem.Function) -> bool:
+    """Whether the form F is affine in u (its second derivative vanishes)."""
+    from ufl.algorithms import expand_derivatives
+
+    return expand_derivatives(ufl.derivative(ufl.derivative(F, u), u)).empty()
+
+
 class EnrichedProblem:
     """Residual/Jacobian of (F_bg, F_cut) on an ``EnrichedSpace``, solved by SNES.
 
@@ -58,23 +65,41 @@ class EnrichedProblem:
     fields the forms were written in; ``pinned`` are constrained columns (global
     indices of U owned by this rank), e.g. from ``dirichlet_dofs``, held at
     ``pin_values`` (zero unless set; start from x = those values).
+
+    ``F_nonlinear`` (a cut-mesh form, test on es.W) is added to F_cut. Given it,
+    F_bg and F_cut must be affine in the unknowns (``is_affine``): their Jacobian is
+    assembled once, and only F_nonlinear's (the HF faces: few facets) at each Newton
+    iteration.
     """
 
     def __init__(self, es, F_bg, F_cut, u_bg: fem.Function, w: fem.Function,
                  pinned: np.ndarray, prefix: str = "dolfrac_", options: dict | None = None,
-                 linear: bool = False, jit_options: dict | None = None):
+                 linear: bool = False, jit_options: dict | None = None, F_nonlinear=None):
         self.es, self.u_bg, self.w = es, u_bg, w
         self.timings = {"assembly": 0.0, "PtAP": 0.0}
         t0 = time.perf_counter()
         jit = jit_options or {}
-        self.F = [fem.form(F_bg, jit_options=jit), fem.form(F_cut, jit_options=jit)]
+        F_all = F_cut if F_nonlinear is None else F_cut + F_nonlinear
+        self.F = [fem.form(F_bg, jit_options=jit), fem.form(F_all, jit_options=jit)]
         J_bg = ufl.derivative(F_bg, u_bg)
         J_cut = ufl.derivative(F_cut, w)
         self.J = [[fem.form(J_bg, jit_options=jit), None], [None, fem.form(J_cut, jit_options=jit)]]
-        self.timings["forms"] = time.perf_counter() - t0
         self.A = fpetsc.create_matrix(self.J)
         P = es.P
         self.P = P
+        # the Jacobian as a sum of parts [A, J, rows of P, PᵀAP, constant]: with
+        # F_nonlinear, F_bg and F_cut are affine (their part is assembled once) and only
+        # F_nonlinear's (cut mesh, e.g. the HF faces) is re-assembled at each iteration
+        self._parts = [[self.A, self.J, P, None, F_nonlinear is not None]]
+        if F_nonlinear is not None:
+            J_nl = fem.form(ufl.derivative(F_nonlinear, w), jit_options=jit)
+            r0 = P.getOwnershipRange()[0]
+            nb = 2 * es.bg.imap.size_local
+            nw = es.W.dofmap.index_map.size_local * es.W.dofmap.index_map_bs
+            rows = PETSc.IS().createStride(nw, r0 + nb, 1, comm=es.comm)
+            cols = PETSc.IS().createStride(P.getLocalSize()[1], P.getOwnershipRangeColumn()[0], 1, comm=es.comm)
+            self._parts.append([fpetsc.create_matrix(J_nl), J_nl, P.createSubMatrix(rows, cols), None, False])
+        self.timings["forms"] = time.perf_counter() - t0
         self.x = P.createVecRight()
         self._y = P.createVecLeft()
         self._r = P.createVecLeft()
@@ -137,34 +162,49 @@ class EnrichedProblem:
         r0 = b.getOwnershipRange()[0]
         b.array[self.pinned - r0] = 0.0
         self.column_loads.append((int(column), b, float(scale)))
-        if self.K is self.Kp:  # K gets the extra column: its own pattern, Kp keeps PtAP's
-            self.K = self.Kp.duplicate(copy=False)
-            self.K.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
-            self.snes.setJacobian(self._J, self.K)
         self._assemble_K(self.x)
         self._apply_pins(self.K)
+        self.snes.setJacobian(self._J, self.K)
 
     def _column_value(self, x: PETSc.Vec, j: int) -> float:
         lo, hi = x.getOwnershipRange()
         return self.es.comm.allreduce(float(x.array_r[j - lo]) if lo <= j < hi else 0.0, op=MPI.SUM)
 
     def _assemble_K(self, x: PETSc.Vec) -> None:
-        t0 = time.perf_counter()
+        """K ← Σ PᵀAP over the Jacobian's parts (a constant part only once); K is the
+        one part's PᵀAP itself when there is one part and no column load."""
+        ta = tp = 0.0
         self.update_fields(x)
-        self.A.zeroEntries()
-        fpetsc.assemble_matrix(self.A, self.J)
-        self.A.assemble()
+        for part in self._parts:
+            A, J, Pr, KA, constant = part
+            if KA is not None and constant:
+                continue
+            t0 = time.perf_counter()
+            A.zeroEntries()
+            fpetsc.assemble_matrix(A, J)
+            A.assemble()
+            t1 = time.perf_counter()
+            if KA is None:
+                part[3] = A.PtAP(Pr)
+                part[3].setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)  # pins add diagonals
+            else:
+                A.PtAP(Pr, result=KA)
+            ta, tp = ta + t1 - t0, tp + time.perf_counter() - t1
         t1 = time.perf_counter()
-        if self.K is None:
-            self.Kp = self.K = self.A.PtAP(self.P)
+        first = self._parts[0][3]
+        if len(self._parts) == 1 and not self.column_loads:
+            self.K = first
+        elif self.K is None or self.K is first:  # own pattern: the union of the parts'
+            self.K = first.duplicate(copy=True)
+            for part in self._parts[1:]:
+                self.K.axpy(1.0, part[3], structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
             self.K.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
         else:
-            self.A.PtAP(self.P, result=self.Kp)
-        if self.K is not self.Kp:
             self.K.zeroEntries()
-            self.K.axpy(1.0, self.Kp, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
-        self.timings["assembly"] += t1 - t0
-        self.timings["PtAP"] += time.perf_counter() - t1
+            for part in self._parts:
+                self.K.axpy(1.0, part[3], structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        self.timings["assembly"] += ta
+        self.timings["PtAP"] += tp + time.perf_counter() - t1
 
     def _with_void_dofs(self, pinned: np.ndarray) -> np.ndarray:
         """Add the dofs with a (numerically) zero diagonal: no stiffness at all."""
@@ -226,10 +266,10 @@ class EnrichedProblem:
         return self.x
 
     def destroy(self):
-        extra = [self.Kp] if self.Kp is not self.K else []
-        for o in (self.snes, self.A, self.K, *extra, self.x, self._y, self._r, self.f, *self.b):
-            if o is not None:
-                o.destroy()
+        parts = [o for A, _, Pr, KA, _ in self._parts for o in (A, KA, Pr if Pr is not self.P else None)]
+        for o in {id(o): o for o in (self.snes, self.K, *parts, self.x, self._y, self._r, self.f, *self.b)
+                  if o is not None}.values():
+            o.destroy()
 
 
 def dirichlet_dofs(es, nodes_by_component: list[np.ndarray]) -> np.ndarray:

@@ -147,14 +147,16 @@ class SIFEvaluator:
         dx = ufl.Measure("dx", domain=self.es.bg.mesh, subdomain_data=tags, metadata={"quadrature_degree": 4})
         return fem.form(self._ufl[name] * dx(1))
 
-    def evaluate(self, tip, R: float) -> dict:
-        """{"KI", "KII", "J", "J_from_K"} for one ``levelset.Tip`` and radius R (m)."""
+    def evaluate(self, tip, radii) -> list[dict]:
+        """[{"R", "KI", "KII", "J", "J_from_K"}] for one ``levelset.Tip`` and each domain
+        radius R (m) in ``radii``."""
         comm = self.es.comm
         es = self.es
-        # background cells of the standard region that meet the disk r < R
+        # background cells of the standard region that meet the largest disk (the weight
+        # vanishes outside each disk)
         cx = es.bg.cells_x(es.std_cells)
         d = np.linalg.norm(cx - tip.position, axis=2).min(axis=1)
-        cells = es.std_cells[d < R]
+        cells = es.std_cells[d < max(radii)]
         X = es.cmesh.geometry.x[:, :2]
         nc = es.cmesh.topology.index_map(2).size_local
         cent = X[es.cmesh.geometry.dofmaps[0][:nc]].mean(axis=1)
@@ -162,19 +164,22 @@ class SIFEvaluator:
         # oriented like the tip normal (the tip line would misplace slivers along an
         # earlier, slightly kinked segment)
         crack = es.geo.cracks[tip.crack]
-        d = 1e-6 * R
+        d = 1e-6 * min(radii)
         s0 = np.sign(crack.signed_distance((tip.position + d * (tip.normal - tip.direction))[None])[0])
         self.side.x.array[self.side.function_space.dofmap.list[:nc, 0]] = np.where(
             s0 * crack.signed_distance(cent) > 0, 1.0, -1.0)
         self.side.x.scatter_forward()
-        out = {}
         fI, fJ = self._bg("I_bg", cells), self._bg("J_bg", cells)
-        for name, mode in (("KI", (1.0, 0.0)), ("KII", (0.0, 1.0))):
-            for c in (self.cb, self.cc):
-                c.set(tip.position, tip.direction, R, mode, self.p)
-            val = fem.assemble_scalar(fI) + fem.assemble_scalar(self.I_cut)
-            out[name] = comm.allreduce(val, op=MPI.SUM) * self.mat.E_prime / 2
-        J = fem.assemble_scalar(fJ) + fem.assemble_scalar(self.J_cut)
-        out["J"] = comm.allreduce(J, op=MPI.SUM)
-        out["J_from_K"] = (out["KI"] ** 2 + out["KII"] ** 2) / self.mat.E_prime
-        return out
+        rows = []
+        for R in radii:
+            out = {"R": R}
+            for name, mode in (("KI", (1.0, 0.0)), ("KII", (0.0, 1.0))):
+                for c in (self.cb, self.cc):
+                    c.set(tip.position, tip.direction, R, mode, self.p)
+                val = fem.assemble_scalar(fI) + fem.assemble_scalar(self.I_cut)
+                out[name] = comm.allreduce(val, op=MPI.SUM) * self.mat.E_prime / 2
+            J = fem.assemble_scalar(fJ) + fem.assemble_scalar(self.J_cut)
+            out["J"] = comm.allreduce(J, op=MPI.SUM)
+            out["J_from_K"] = (out["KI"] ** 2 + out["KII"] ** 2) / self.mat.E_prime
+            rows.append(out)
+        return rows
