@@ -382,8 +382,10 @@ def run(sizes=(5000, 20000, 80000), propagation: bool = False, hydraulic: bool =
 
 STEP_PHASES = {
     "rebuild": ("classify+node sets", "cut+integration mesh", "P", "forms"),
+    "Newton": ("Newton",),  # of which:
     "assembly+PtAP": ("assembly", "PtAP"),
-    "solve": ("solve",),
+    "residual": ("residual",),
+    "solve": ("linear solve",),
     "SIF": ("SIF",),
     "output": ("output",),
 }
@@ -448,22 +450,25 @@ def run_steps(propagation: bool, hydraulic: bool, json_path=None, comm=MPI.COMM_
             if kind == "hydraulic":
                 row["dt_search_per_step_s"] = ph.get("dt search", 0.0) / n
                 row["newton_iterations"] = s.get("newton_iterations")
+                row["newton_per_step"] = s.get("newton_iterations", 0) / n
                 row["dt_search_solves"] = s.get("dt_search_solves")
             out["runs"].append(row)
     if comm.rank == 0 and not quiet:
         from rich.console import Console
         from rich.table import Table
 
-        tab = Table(title="dolfrac bench: wall time per propagation step (s)")
-        for col in ("case", "refine", "cells", "steps", "wall", "per step", "rebuild", "assembly+PtAP", "solve", "SIF",
-                    "Δt search", "peak RSS (MiB)"):
+        tab = Table(title="dolfrac bench: wall time per propagation step (s); Newton = assembly+PtAP + "
+                          "residual + linear solves")
+        for col in ("case", "refine", "cells", "steps", "wall", "per step", "rebuild", "Newton", "assembly+PtAP",
+                    "residual", "linear solves", "SIF", "Δt search", "Newton its/step", "peak RSS (MiB)"):
             tab.add_column(col, justify="right")
         for r in out["runs"]:
             tab.add_row(r["case"], f"{r['refine']}×h⁻¹", str(r["cells"]), str(r["steps"]), f"{r['wall_s']:.1f}",
-                        f"{r['per_step_s']:.3f}",
-                        f"{r['rebuild_per_step_s']:.3f}", f"{r['assembly+PtAP_per_step_s']:.3f}",
-                        f"{r['solve_per_step_s']:.3f}", f"{r['SIF_per_step_s']:.3f}",
-                        f"{r.get('dt_search_per_step_s', 0.0):.3f}", f"{r['peak_rss_MiB']:.0f}")
+                        *(f"{r[k]:.3f}" for k in ("per_step_s", "rebuild_per_step_s", "Newton_per_step_s",
+                                                   "assembly+PtAP_per_step_s", "residual_per_step_s",
+                                                   "solve_per_step_s", "SIF_per_step_s")),
+                        f"{r.get('dt_search_per_step_s', 0.0):.3f}", f"{r.get('newton_per_step', 0.0):.1f}",
+                        f"{r['peak_rss_MiB']:.0f}")
         Console(stderr=True).print(tab)
         if json_path is not None:
             Path(json_path).parent.mkdir(parents=True, exist_ok=True)

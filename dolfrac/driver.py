@@ -401,7 +401,7 @@ def run_hydraulic(case, out_dir: Path, restart=None, progress: bool = True) -> d
         save_geometry(out_dir / "steps" / f"state_{step:04d}.json", setup.geometry, step, comm)
         summary["steps"] = step
         timer.add("dt search", rec["search_time"])
-        for k, v in {**rec["es"].timings, **rec["state"].problem.timings}.items():
+        for k, v in {**rec["es"].timings, **rec["state"].problem.timings, **rec["state"].timings}.items():
             timer.add(k, v)
         last["state"] = rec["state"]
         geo = setup.geometry

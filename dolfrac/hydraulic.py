@@ -460,7 +460,9 @@ class HydraulicModel:
                 solve_at(float(np.sqrt(near["dt"] * dt)), depth + 1)
                 solve_at(dt, depth + 1)
                 return
+            t0 = time.perf_counter()
             sifs = self.el.sifs(state)
+            state.timings["SIF"] = state.timings.get("SIF", 0.0) + time.perf_counter() - t0
             tr, speeds = self.tip_ratios(es, state, sifs, dt, advance)
             r = float(np.max(np.where(active, tr, -np.inf))) if any(active) else 0.0
             trials.append({"dt": dt, "ratio": r, "newton": pb.snes.getIterationNumber(), "leaked": leaked,

@@ -114,9 +114,7 @@ class ElasticModel:
         problem = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, pinned, prefix=self.prefix,
                                       options=self.petsc_options, linear=True)
         t["forms+assembly"] = time.perf_counter() - t0
-        t0 = time.perf_counter()
         problem.solve()
-        t["solve"] = time.perf_counter() - t0
         return State(es, u_bg, w, problem, self.sigma_bg, sigma_cut, t)
 
     def sifs(self, state: State, radii: tuple[float, ...] = (0.6, 0.8, 1.0), r_max: float = 10.0) -> list[dict]:

@@ -76,7 +76,9 @@ class EnrichedProblem:
                  pinned: np.ndarray, prefix: str = "dolfrac_", options: dict | None = None,
                  linear: bool = False, jit_options: dict | None = None, F_nonlinear=None):
         self.es, self.u_bg, self.w = es, u_bg, w
-        self.timings = {"assembly": 0.0, "PtAP": 0.0}
+        # wall times (s): Jacobian assembly and PᵀAP, residual assembly, Newton solves and
+        # the rest of them (the linear solves)
+        self.timings = {"assembly": 0.0, "PtAP": 0.0, "residual": 0.0, "Newton": 0.0, "linear solve": 0.0}
         t0 = time.perf_counter()
         jit = jit_options or {}
         F_all = F_cut if F_nonlinear is None else F_cut + F_nonlinear
@@ -229,6 +231,7 @@ class EnrichedProblem:
 
     # -- SNES callbacks ---------------------------------------------------------
     def _F(self, snes, x, f):
+        t0 = time.perf_counter()
         self.update_fields(x)
         self._assemble_r()
         self.P.multTranspose(self._r, f)
@@ -239,6 +242,7 @@ class EnrichedProblem:
         r0 = f.getOwnershipRange()[0]
         fa = f.array
         fa[self.pinned - r0] = x.array_r[self.pinned - r0] - self.pin_values
+        self.timings["residual"] += time.perf_counter() - t0
 
     def _J(self, snes, x, J, Pm):
         if self.linear and self._K_current:
@@ -252,12 +256,18 @@ class EnrichedProblem:
         if x0 is not None:
             x0.copy(self.x)
         self.history.clear()
+        tm = self.timings
+        t0, inner = time.perf_counter(), tm["assembly"] + tm["PtAP"] + tm["residual"]
         try:
             self.snes.solve(None, self.x)
         except PETSc.Error as exc:  # e.g. a singular factorisation inside MUMPS
             self.x = self.x.duplicate()  # the failed solve leaves x locked read-only
             raise SolveError(f"linear solver failed inside SNES (PETSc error {exc.ierr}) after "
                              f"{self.snes.getIterationNumber()} iterations", -3, list(self.history)) from exc
+        finally:
+            wall = time.perf_counter() - t0
+            tm["Newton"] += wall
+            tm["linear solve"] += wall - (tm["assembly"] + tm["PtAP"] + tm["residual"] - inner)
         reason = self.snes.getConvergedReason()
         if reason <= 0:
             raise SolveError(f"SNES did not converge (reason {reason}) after "

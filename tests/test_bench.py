@@ -81,8 +81,9 @@ def test_cold_jit_timer_uses_a_fresh_cache_and_cleans_up():
 
 
 def test_step_benchmark_reports_phases_per_step(monkeypatch, tmp_path):
-    """``bench --propagation`` machinery on a 2-step panel run (the real benchmark
-    runs the panel to the cavity at two mesh sizes)."""
+    """``bench --propagation --hydraulic`` machinery on 2-step panel and one-wing KGD
+    runs (the real benchmark runs them to the end at two mesh sizes): every phase is
+    timed, and the Newton time is its assembly, residual and linear solves."""
     real = bench._step_case
 
     def short(kind, refine):
@@ -91,11 +92,17 @@ def test_step_benchmark_reports_phases_per_step(monkeypatch, tmp_path):
                                        "output": case.output.model_copy(update={"xdmf": False, "figure": False})})
 
     monkeypatch.setattr(bench, "_step_case", short)
-    doc = bench.run(propagation=True, json_path=tmp_path / "steps.json", quiet=True)
-    assert [r["refine"] for r in doc["runs"]] == [1, 2]
+    doc = bench.run(propagation=True, hydraulic=True, json_path=tmp_path / "steps.json", quiet=True)
+    assert [(r["kind"], r["refine"]) for r in doc["runs"]] == [("propagation", 1), ("propagation", 2),
+                                                                ("hydraulic", 1), ("hydraulic", 2)]
     for r in doc["runs"]:
         assert r["steps"] == 2 and r["solves"] == 3
-        for k in ("per_step_s", "rebuild_per_step_s", "assembly+PtAP_per_step_s", "solve_per_step_s",
-                  "SIF_per_step_s"):
+        for k in ("per_step_s", "rebuild_per_step_s", "Newton_per_step_s", "assembly+PtAP_per_step_s",
+                  "residual_per_step_s", "solve_per_step_s", "SIF_per_step_s"):
             assert r[k] > 0, k
-        assert r["rebuild_per_step_s"] + r["solve_per_step_s"] < r["per_step_s"]
+        assert r["rebuild_per_step_s"] + r["Newton_per_step_s"] < r["per_step_s"]
+        inner = r["residual_per_step_s"] + r["solve_per_step_s"]
+        assert inner < r["Newton_per_step_s"] <= inner + r["assembly+PtAP_per_step_s"] + 1e-9
+    hyd = [r for r in doc["runs"] if r["kind"] == "hydraulic"]
+    assert all(r["dt_search_solves"] >= 3 and r["newton_per_step"] >= 1 for r in hyd)
+    assert all(r["dt_search_per_step_s"] > r["Newton_per_step_s"] / 2 for r in hyd)

@@ -36,21 +36,25 @@ def test_panel_demo_smoke(tmp_path):
 
 
 def test_base_case_demo_smoke(tmp_path):
-    """One step of each Section 4.1 run: the outputs of Figs. 13-14 are written, the
-    volume balance is exact, the universal tip asymptote was chosen (K_m = 0.41) and,
+    """One step of each Section 4.1 run (one- and two-winged, with and without the
+    cavity): the outputs of Figs. 13-14 are written, the volume balance is exact, the
+    universal tip asymptote was chosen (K_m = 0.41), the one-winged HF has one tip and,
     as in Fig. 14, the wellbore pressure is higher with the cavity (its compressive
     stress concentration squeezes the HF line) than without it."""
     s = _load("base_case").main(["--out", str(tmp_path), "--max-steps", "1"])
-    for run in ("cavity", "no_cavity"):
-        r = s[run]
-        assert r["status"] == "completed" and r["steps"] == 1
-        assert r["tip_asymptote"] == "universal" and r["K_m"] == pytest.approx(0.41, abs=0.01)
-        assert r["max_volume_balance_error"] < 1e-6
-        for f in ("pressure.csv", "tips.csv", "field.png", "fields.xdmf"):
-            assert (tmp_path / run / f).stat().st_size > 0
-        assert r["p_inj_MPa"]["first"] > 40.0  # above σ_h: the HF is open
-    assert s["cavity"]["p_inj_MPa"]["first"] > s["no_cavity"]["p_inj_MPa"]["first"] + 2.0
+    assert set(s) == {"one_wing", "two_wing"}
+    for variant, runs in s.items():
+        for run in ("cavity", "no_cavity"):
+            r = runs[run]
+            assert r["status"] == "completed" and r["steps"] == 1
+            assert r["tip_asymptote"] == "universal" and r["K_m"] == pytest.approx(0.41, abs=0.01)
+            assert r["max_volume_balance_error"] < 1e-6
+            assert len(r["tips"]) == (1 if variant == "one_wing" else 2)
+            for f in ("pressure.csv", "tips.csv", "field.png", "fields.xdmf"):
+                assert (tmp_path / variant / run / f).stat().st_size > 0
+            assert r["p_inj_MPa"]["first"] > 40.0  # above σ_h: the HF is open
+        assert runs["cavity"]["p_inj_MPa"]["first"] > runs["no_cavity"]["p_inj_MPa"]["first"] + 2.0
     for f in ("paths.png", "pressure.png", "pressure.csv", "summary.json"):
         assert (tmp_path / f).stat().st_size > 0
-    head = (tmp_path / "no_cavity" / "pressure.csv").read_text().splitlines()[0].split(",")
+    head = (tmp_path / "one_wing" / "no_cavity" / "pressure.csv").read_text().splitlines()[0].split(",")
     assert {"t", "p_inj", "injected", "stored", "leaked"} <= set(head)
