@@ -539,7 +539,9 @@ class HydraulicModel:
         if supercritical:
             best = min(trials, key=lambda r: r["dt"])
         while not supercritical and abs(best["ratio"] - 1.0) > self.dt_tol and it < 40:
-            dt = hi - f_hi * (hi - lo) / (f_hi - f_lo) if f_hi != f_lo else 0.5 * (lo + hi)
+            # a tip shut at lo (ratio 0) opens inside the bracket, where the ratio jumps: bisect
+            shut = next(t["ratio"] for t in trials if t["dt"] == lo) <= 0.0
+            dt = hi - f_hi * (hi - lo) / (f_hi - f_lo) if f_hi != f_lo and not shut else 0.5 * (lo + hi)
             if not (lo < dt < hi):
                 dt = 0.5 * (lo + hi)
             f = ratio(dt)
@@ -559,7 +561,7 @@ class HydraulicModel:
             err = abs(best["ratio"] - 1.0)
             if hi - lo <= 1e-3 * hi and err <= limit:
                 break  # the ratio is as close to 1 as the solve resolves it
-            if hi - lo <= 1e-6 * hi and err > self.dt_tol:
+            if hi - lo <= (1e-4 if shut else 1e-6) * hi and err > self.dt_tol:
                 # the ratio jumps over 1: a closed tip under shear (K_II ≠ 0) opens at Δt = hi
                 supercritical = True
                 best = next(t for t in trials if t["dt"] == hi)
