@@ -391,7 +391,7 @@ class HydraulicModel:
                 pb.solve()
         finally:
             pb.w_res.value = self.residual_aperture
-        pb.solve()
+        _solve_globalised(pb)
 
     def _mass_balance_dt(self, es, pb, fs: FluidState, previous) -> float:
         """Δt of the mass-balance control: the time to inject what the new geometry
@@ -449,7 +449,7 @@ class HydraulicModel:
                         pb.x.waxpy((dt - a["dt"]) / (b["dt"] - a["dt"]), b["x"] - a["x"], a["x"])
                     else:
                         near["x"].copy(pb.x)
-                    pb.solve()
+                    _solve_globalised(pb)
             except slv.SolveError as exc:
                 failures.append({"dt": dt, "error": str(exc), "residuals": exc.history[-5:]})
                 if len(failures) > MAX_FAILURES:
@@ -586,6 +586,19 @@ class HydraulicModel:
                 "newton": [t["newton"] for t in trials], "leaked": best["leaked"],
                 "samples": samples, "volume": volume, "p_inj": self.injection_pressure(es, pb.x), "w_inj": w_inj,
                 "search_time": time.perf_counter() - t0}
+
+
+def _solve_globalised(pb: slv.EnrichedProblem) -> None:
+    """Plain Newton (the paper's); if it fails, once more from the same guess with the
+    l2 line search (a face that flips between open and closed under the contact
+    penalty can make plain Newton cycle)."""
+    x0 = pb.x.copy()
+    try:
+        pb.solve()
+    except slv.SolveError:
+        pb.solve(x0, linesearch="l2")
+    finally:
+        x0.destroy()
 
 
 LOCAL_SYMMETRY = 0.1  # |K_II|/K_I after a kink above which a K_II of flipped sign is corrected

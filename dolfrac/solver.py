@@ -251,10 +251,19 @@ class EnrichedProblem:
         self._apply_pins(self.K)
         self._K_current = True
 
-    def solve(self, x0: PETSc.Vec | None = None) -> PETSc.Vec:
-        """Solve F(U) = 0 from x0 (default: the current ``x``); raises SolveError."""
+    def solve(self, x0: PETSc.Vec | None = None, linesearch: str | None = None) -> PETSc.Vec:
+        """Solve F(U) = 0 from x0 (default: the current ``x``); raises SolveError.
+        ``linesearch``: a PETSc line-search type for this solve only (e.g. "l2")."""
         if x0 is not None:
             x0.copy(self.x)
+        if linesearch is not None:
+            ls = self.snes.getLineSearch()
+            old = ls.getType()
+            ls.setType(linesearch)
+            try:
+                return self.solve()
+            finally:
+                ls.setType(old)
         self.history.clear()
         tm = self.timings
         t0, inner = time.perf_counter(), tm["assembly"] + tm["PtAP"] + tm["residual"]
