@@ -470,3 +470,15 @@ def test_build_subcells_shares_vertices(square_cells):
     L = np.linalg.norm(sc.x[ue[:, 0]] - sc.x[ue[:, 1]], axis=1).sum()
     assert L == pytest.approx(c.length, rel=1e-12)
     assert np.all(cnt == 2)
+
+
+def test_segment_clip_fractions():
+    """Length fractions of segments inside triangles (Liang–Barsky), vectorised over
+    cells × segments: through, half-in, outside, along an edge (tolerance), parallel."""
+    tri = np.array([[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], [[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]]])  # ccw, cw
+    p = np.array([[-1.0, 0.25], [0.25, 0.25], [2.0, 2.0], [0.0, 0.0], [-1.0, 2.0]])
+    q = np.array([[2.0, 0.25], [1.25, 0.25], [3.0, 3.0], [1.0, 0.0], [1.0, 2.0]])
+    f = cut.segment_clip(tri, p, q, np.full(2, 1e-9))
+    expect = [0.75 / 3.0, 0.5, 0.0, 1.0, 0.0]  # x in [0, 0.75] at y = 0.25; half of [0.25, 1.25]
+    assert f[0] == pytest.approx(expect, abs=1e-8)
+    assert f[1] == pytest.approx(expect, abs=1e-8)  # orientation does not matter

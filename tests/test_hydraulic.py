@@ -193,3 +193,21 @@ def test_moving_start_from_a_wellbore(tmp_path):
     first = (tmp_path / "tips.csv").read_text().splitlines()[1:3]
     xs = sorted(abs(float(r.split(",")[4])) for r in first)
     assert xs == pytest.approx([0.5, 0.5], abs=1e-9)
+
+
+def test_is_affine_tells_a_nonlinear_law():
+    """The Jacobian of affine terms is assembled once per geometry (``F_nonlinear``);
+    ``solver.is_affine`` tells which terms are: Hooke's law yes, a user's cubic law no."""
+    import ufl
+    from dolfinx import fem, mesh as dmesh
+    from mpi4py import MPI
+
+    from dolfrac import solver as slv
+
+    msh = dmesh.create_unit_square(MPI.COMM_SELF, 2, 2)
+    V = fem.functionspace(msh, ("Lagrange", 1, (2,)))
+    u, v = fem.Function(V), ufl.TestFunction(V)
+    eps = ufl.sym(ufl.grad(u))
+    c = fem.Constant(msh, 1.0)
+    assert slv.is_affine(ufl.inner(c * eps, ufl.grad(v)) * ufl.dx + v[0] * ufl.dx, u)
+    assert not slv.is_affine(ufl.inner(ufl.inner(eps, eps) * eps, ufl.grad(v)) * ufl.dx, u)
