@@ -179,8 +179,8 @@ class HydraulicModel:
         w_res = fem.Constant(cm, self.residual_aperture)
         _, _, dS = el.cut_measures(es)
         F_fluid = fluid_terms(es, w, ufl.TestFunction(es.W), dS, dt, fem.Constant(cm, self.fluid.mu),
-                                    fem.Constant(cm, self.penalty), self.law, w_res,
-                                    stab=fem.Constant(cm, self.stabilization * m.bg.hmin**3 / m.material.E_prime))
+                              fem.Constant(cm, self.penalty), self.law, w_res,
+                              stab=fem.Constant(cm, self.stabilization * m.bg.hmin**3 / m.material.E_prime))
         pins = slv.dirichlet_dofs(es, m.constrained_nodes)
         if frozen_pressure:
             im, bs = es.columns.blocks[2]

@@ -16,6 +16,7 @@ knob is a PETSc option under the problem's prefix (default ``dolfrac_``).
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import ufl
@@ -49,6 +50,19 @@ def set_options(prefix: str, options: dict) -> None:
     opts = PETSc.Options()
     for k, v in options.items():
         opts[f"{prefix}{k}"] = v
+
+
+@dataclass
+class _JacobianPart:
+    """One term of K = Σ Pᵣᵀ A Pᵣ: the matrix A of the bilinear form(s) J, the rows Pᵣ of
+    P they act on, the pulled-back PᵣᵀAPᵣ (None until assembled) and whether it is
+    constant (assembled once)."""
+
+    A: PETSc.Mat
+    J: object
+    P: PETSc.Mat
+    constant: bool
+    K: PETSc.Mat | None = None
 
 
 def is_affine(F, u: fem.Function) -> bool:
@@ -89,10 +103,9 @@ class EnrichedProblem:
         self.A = fpetsc.create_matrix(self.J)
         P = es.P
         self.P = P
-        # the Jacobian as a sum of parts [A, J, rows of P, PᵀAP, constant]: with
-        # F_nonlinear, F_bg and F_cut are affine (their part is assembled once) and only
-        # F_nonlinear's (cut mesh, e.g. the HF faces) is re-assembled at each iteration
-        self._parts = [[self.A, self.J, P, None, F_nonlinear is not None]]
+        # with F_nonlinear, F_bg and F_cut are affine (their part is assembled once) and
+        # only F_nonlinear's (cut mesh, e.g. the HF faces) is re-assembled at each iteration
+        self._parts = [_JacobianPart(self.A, self.J, P, constant=F_nonlinear is not None)]
         if F_nonlinear is not None:
             J_nl = fem.form(ufl.derivative(F_nonlinear, w), jit_options=jit)
             r0 = P.getOwnershipRange()[0]
@@ -100,7 +113,8 @@ class EnrichedProblem:
             nw = es.W.dofmap.index_map.size_local * es.W.dofmap.index_map_bs
             rows = PETSc.IS().createStride(nw, r0 + nb, 1, comm=es.comm)
             cols = PETSc.IS().createStride(P.getLocalSize()[1], P.getOwnershipRangeColumn()[0], 1, comm=es.comm)
-            self._parts.append([fpetsc.create_matrix(J_nl), J_nl, P.createSubMatrix(rows, cols), None, False])
+            self._parts.append(_JacobianPart(fpetsc.create_matrix(J_nl), J_nl, P.createSubMatrix(rows, cols),
+                                             constant=False))
         self.timings["forms"] = time.perf_counter() - t0
         self.x = P.createVecRight()
         self._y = P.createVecLeft()
@@ -178,33 +192,32 @@ class EnrichedProblem:
         ta = tp = 0.0
         self.update_fields(x)
         for part in self._parts:
-            A, J, Pr, KA, constant = part
-            if KA is not None and constant:
+            if part.K is not None and part.constant:
                 continue
             t0 = time.perf_counter()
-            A.zeroEntries()
-            fpetsc.assemble_matrix(A, J)
-            A.assemble()
+            part.A.zeroEntries()
+            fpetsc.assemble_matrix(part.A, part.J)
+            part.A.assemble()
             t1 = time.perf_counter()
-            if KA is None:
-                part[3] = A.PtAP(Pr)
-                part[3].setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)  # pins add diagonals
+            if part.K is None:
+                part.K = part.A.PtAP(part.P)
+                part.K.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)  # pins add diagonals
             else:
-                A.PtAP(Pr, result=KA)
+                part.A.PtAP(part.P, result=part.K)
             ta, tp = ta + t1 - t0, tp + time.perf_counter() - t1
         t1 = time.perf_counter()
-        first = self._parts[0][3]
+        first = self._parts[0].K
         if len(self._parts) == 1 and not self.column_loads:
             self.K = first
         elif self.K is None or self.K is first:  # own pattern: the union of the parts'
             self.K = first.duplicate(copy=True)
             for part in self._parts[1:]:
-                self.K.axpy(1.0, part[3], structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+                self.K.axpy(1.0, part.K, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
             self.K.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
         else:
             self.K.zeroEntries()
             for part in self._parts:
-                self.K.axpy(1.0, part[3], structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+                self.K.axpy(1.0, part.K, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
         self.timings["assembly"] += ta
         self.timings["PtAP"] += tp + time.perf_counter() - t1
 
@@ -285,7 +298,7 @@ class EnrichedProblem:
         return self.x
 
     def destroy(self):
-        parts = [o for A, _, Pr, KA, _ in self._parts for o in (A, KA, Pr if Pr is not self.P else None)]
+        parts = [o for p in self._parts for o in (p.A, p.K, p.P if p.P is not self.P else None)]
         for o in {id(o): o for o in (self.snes, self.K, *parts, self.x, self._y, self._r, self.f, *self.b)
                   if o is not None}.values():
             o.destroy()
