@@ -101,8 +101,10 @@ def test_step_benchmark_reports_phases_per_step(monkeypatch, tmp_path):
                   "residual_per_step_s", "solve_per_step_s", "SIF_per_step_s"):
             assert r[k] > 0, k
         assert r["rebuild_per_step_s"] + r["Newton_per_step_s"] < r["per_step_s"]
-        inner = r["residual_per_step_s"] + r["solve_per_step_s"]
-        assert inner < r["Newton_per_step_s"] <= inner + r["assembly+PtAP_per_step_s"] + 1e-9
+        # Newton = residual + linear solves (+ Jacobian assembly, none inside a linear
+        # solve); the summary's phase times are rounded to 1e-4 s
+        inner, rounding = r["residual_per_step_s"] + r["solve_per_step_s"], 3e-4 / r["solves"]
+        assert inner - rounding <= r["Newton_per_step_s"] <= inner + r["assembly+PtAP_per_step_s"] + rounding
     hyd = [r for r in doc["runs"] if r["kind"] == "hydraulic"]
     assert all(r["dt_search_solves"] >= 3 and r["newton_per_step"] >= 1 for r in hyd)
     assert all(r["dt_search_per_step_s"] > r["Newton_per_step_s"] / 2 for r in hyd)
