@@ -14,6 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
@@ -102,8 +103,11 @@ class ElasticModel:
         F_bg, F_cut = el.residuals(es, u_bg, w, self.sigma_bg, sigma_cut, self.loads, self.lc_bg, lc_cut)
         return u_bg, w, sigma_cut, F_bg, F_cut
 
-    def solve(self, geo: enr.Geometry) -> State:
-        """Build the enriched system on ``geo`` and solve it (SolveError on failure)."""
+    def solve(self, geo: enr.Geometry, face_terms: Callable | None = None) -> State:
+        """Build the enriched system on ``geo`` and solve it (SolveError on failure).
+        ``face_terms(es, w, z, dS)``: nonlinear crack-face terms (test z), e.g. the
+        frictional contact of natural fractures (``forms.contact.nf_face_terms``):
+        then Newton, with the affine elasticity's Jacobian assembled once."""
         t = {}
         t0 = time.perf_counter()
         es = self.space(geo)
@@ -111,8 +115,14 @@ class ElasticModel:
         t0 = time.perf_counter()
         u_bg, w, sigma_cut, F_bg, F_cut = self.fields(es)
         pinned = slv.dirichlet_dofs(es, self.constrained_nodes)
+        F_faces = None
+        if face_terms is not None:
+            F_faces = face_terms(es, w, ufl.TestFunction(es.W), el.cut_measures(es)[2])
+            if not (slv.is_affine(F_bg, u_bg) and slv.is_affine(F_cut, w)):
+                F_cut, F_faces = F_cut + F_faces, None
         problem = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, pinned, prefix=self.prefix,
-                                      options=self.petsc_options, linear=True)
+                                      options=self.petsc_options, linear=face_terms is None,
+                                      F_nonlinear=F_faces)
         t["forms+assembly"] = time.perf_counter() - t0
         problem.solve()
         return State(es, u_bg, w, problem, self.sigma_bg, sigma_cut, t)

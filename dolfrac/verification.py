@@ -283,9 +283,69 @@ def volume(h: float = 0.04, steps: int = 3) -> Iterator[dict]:
            "leaked_fraction": rows[-1]["leaked"] / rows[-1]["injected"], "time_s": round(time.perf_counter() - t0, 3)}
 
 
+FRICTION_PHI, STICK_PHI = np.pi / 10, np.radians(55.0)
+
+
+def _frictional_crack(phi: float, h: float, L: float) -> dict:
+    """A closed crack 2a = 10 m at 50° through the centre of an L square (the 20 m plate
+    of the paper's Fig. 9 is too small for the infinite-plate closed form) under
+    σy = 5 MPa compression on the top edge (bottom roller, bottom-left corner fixed in
+    x), E = 20 GPa, ν = 0.2, c_f = 0, k_N = k_T = 1e4 GPa/m, friction angle φ_f
+    (``forms.contact``). Returns integrals over the crack faces of the slip |g_T|
+    (whole, and in a window |s| < 2h at the centre), of (|g_T| − ref)² and ref² with
+    ref = 4(1 − ν²)/E·τ_eff·√(a² − s²), τ_eff = τ − tan φ_f σ_n, of |g_N| and the
+    window's length, and the reference slip averaged over the window."""
+    from dolfrac.forms.contact import nf_face_terms, slip
+
+    a, theta, Ef, nuf, sy = 5.0, np.radians(50.0), 20e9, 0.2, 5e6
+    d = np.array([np.cos(theta), np.sin(theta)])
+    md = meshing.build("plate", width=L, height=L, h=2.0,
+                       refine=[{"segment": [(-a * d).tolist(), (a * d).tolist()], "h": h, "width": 30.0}])
+    model = ElasticModel(md, Material(Ef, nuf), Loads(tractions={TOP: (0.0, -sy)}),
+                         [Constraint((1,), boundary=BOTTOM), Constraint((0,), point=(-L / 2, -L / 2))])
+    sn, tau = analytic.resolved_stresses(sy, theta)
+    tau_eff = float(analytic.effective_shear(tau, sn, phi))
+    st = model.solve(enr.Geometry([Crack([-a * d, a * d], kind="NF")], []), face_terms=nf_face_terms(1e13, 1e13, phi))
+    es = st.es
+    _, _, dS = cut_measures(es)
+    n, x = ufl.FacetNormal(es.cmesh)("+"), ufl.SpatialCoordinate(es.cmesh)
+    jump = es.jump(st.w)
+    s = ufl.dot(x, ufl.as_vector(d.tolist()))
+    ref = 4.0 * tau_eff / analytic.plane_strain_modulus(Ef, nuf) * ufl.sqrt(ufl.max_value(a**2 - s**2, 0.0))
+    win = ufl.conditional(ufl.lt(abs(s), 2 * h), 1.0, 0.0)
+    g_t, g_n = abs(slip(jump, n)), abs(opening(jump, n))
+    comm = md.mesh.comm
+    out = {k: comm.allreduce(fem.assemble_scalar(fem.form(f * dS(enr.NF_FACE))), op=MPI.SUM)
+           for k, f in (("slip", g_t), ("slip_window", g_t * win), ("window", win), ("err2", (g_t - ref) ** 2),
+                        ("ref2", ref**2), ("normal", g_n))}
+    ss = np.linspace(-2 * h, 2 * h, 201)
+    out["ref_window"] = np.trapezoid(analytic.frictional_slip(ss, a, Ef, nuf, tau_eff), ss) / (4 * h)
+    return out
+
+
+def friction(h: float = 0.2, L: float = 100.0) -> Iterator[dict]:
+    """φ_f = π/10: the crack slides; slip at the centre (3 %), profile L2 (5 %), normal
+    jump ≈ 0 (``_frictional_crack``)."""
+    t0 = time.perf_counter()
+    r = _frictional_crack(FRICTION_PHI, h, L)
+    yield _row("friction", "slip at the centre (m)", r["slip_window"] / r["window"], r["ref_window"], 0.03, t0)
+    yield _row("friction", "slip profile, L2 relative", np.sqrt(r["err2"] / r["ref2"]), 0.0, 0.05, t0,
+               absolute=True)
+    yield _row("friction", "normal jump / slip (mean)", r["normal"] / r["slip"], 0.0, 1e-3, t0, absolute=True)
+
+
+def stick(h: float = 0.2, L: float = 100.0) -> Iterator[dict]:
+    """φ_f = 55° (tan φ_f σ_n > τ): the crack sticks; its slip is < 1e-3 of the sliding
+    case's (``_frictional_crack``)."""
+    t0 = time.perf_counter()
+    ratio = _frictional_crack(STICK_PHI, h, L)["slip"] / _frictional_crack(FRICTION_PHI, h, L)["slip"]
+    yield _row("stick", "slip / slip of the sliding case (φf = 55°)", ratio, 0.0, 1e-3, t0, absolute=True)
+
+
 PROBLEMS: dict[str, Callable[..., Iterator[dict]]] = {
     "griffith": griffith, "edge": edge, "inclined": inclined, "sneddon": sneddon,
     "kirsch": kirsch, "inglis": inglis, "kink": kink, "kgd-k": kgd_k, "kgd-m": kgd_m, "volume": volume,
+    "friction": friction, "stick": stick,
 }
 NAMES = list(PROBLEMS)
 
