@@ -75,6 +75,11 @@ def _inside(p, bounds, holes, tol=1e-12) -> bool:
 
 def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None) -> Setup:
     """Mesh, material, loads, constraints, cracks and cavities of a validated case."""
+    nf = [i for i, c in enumerate(case.crack) if c.kind == "NF"]
+    if nf:
+        raise RunError(f"crack[{nf[0]}].kind = 'NF': natural fractures do not run from case files yet (their "
+                       "frictional contact is dolfrac.forms.contact, verified by `dolfrac verify friction stick`; "
+                       "the driver's load stepping and HF-NF coupling are later work)")
     t0 = time.perf_counter()
     md = meshing.build(case.mesh.generator, comm=comm, **dict(case.mesh.params))
     if timer:

@@ -50,7 +50,13 @@ STD_REGION = 1
 CUT_PLAIN = 1  # cut-mesh cells without branch functions (degree-2 quadrature)
 CUT_TIP = 2  # cut-mesh cells where a branch function lives (high degree)
 HF_FACE = 100  # crack faces of hydraulic fractures
-NF_FACE = 101  # faces of natural fractures
+NF_FACE = 101  # faces of natural fractures: crack k's are tagged nf_face(k)
+
+
+def nf_face(k: int) -> int:
+    """Cut-mesh facet tag of the faces of natural fracture k (its index in
+    ``Geometry.cracks``), so that each NF carries its own friction parameters."""
+    return NF_FACE + k
 
 
 @dataclass
@@ -581,7 +587,7 @@ class EnrichedSpace:
             self.crack_facet_vertices[k] = np.unique(f2v.array.reshape(-1, 2)[f].ravel()) if len(f) else \
                 np.empty(0, dtype=np.int64)
             facets.append(f)
-            values.append(np.full(len(f), HF_FACE if crack.kind == "HF" else NF_FACE, dtype=np.int32))
+            values.append(np.full(len(f), HF_FACE if crack.kind == "HF" else nf_face(k), dtype=np.int32))
         # boundary facets: exterior facets on a tagged edge of the parent cell
         ext = np.nonzero(ncell == 1)[0]
         if len(ext):

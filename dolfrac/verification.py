@@ -295,7 +295,7 @@ def _frictional_crack(phi: float, h: float, L: float) -> dict:
     (whole, and in a window |s| < 2h at the centre), of (|g_T| − ref)² and ref² with
     ref = 4(1 − ν²)/E·τ_eff·√(a² − s²), τ_eff = τ − tan φ_f σ_n, of |g_N| and the
     window's length, and the reference slip averaged over the window."""
-    from dolfrac.forms.contact import nf_face_terms, slip
+    from dolfrac.forms.contact import NFParameters, nf_face_terms, slip
 
     a, theta, Ef, nuf, sy = 5.0, np.radians(50.0), 20e9, 0.2, 5e6
     d = np.array([np.cos(theta), np.sin(theta)])
@@ -305,7 +305,8 @@ def _frictional_crack(phi: float, h: float, L: float) -> dict:
                          [Constraint((1,), boundary=BOTTOM), Constraint((0,), point=(-L / 2, -L / 2))])
     sn, tau = analytic.resolved_stresses(sy, theta)
     tau_eff = float(analytic.effective_shear(tau, sn, phi))
-    st = model.solve(enr.Geometry([Crack([-a * d, a * d], kind="NF")], []), face_terms=nf_face_terms(1e13, 1e13, phi))
+    st = model.solve(enr.Geometry([Crack([-a * d, a * d], kind="NF")], []),
+                     face_terms=nf_face_terms({0: NFParameters(1e13, 1e13, phi)}))
     es = st.es
     _, _, dS = cut_measures(es)
     n, x = ufl.FacetNormal(es.cmesh)("+"), ufl.SpatialCoordinate(es.cmesh)
@@ -315,7 +316,7 @@ def _frictional_crack(phi: float, h: float, L: float) -> dict:
     win = ufl.conditional(ufl.lt(abs(s), 2 * h), 1.0, 0.0)
     g_t, g_n = abs(slip(jump, n)), abs(opening(jump, n))
     comm = md.mesh.comm
-    out = {k: comm.allreduce(fem.assemble_scalar(fem.form(f * dS(enr.NF_FACE))), op=MPI.SUM)
+    out = {k: comm.allreduce(fem.assemble_scalar(fem.form(f * dS(enr.nf_face(0)))), op=MPI.SUM)
            for k, f in (("slip", g_t), ("slip_window", g_t * win), ("window", win), ("err2", (g_t - ref) ** 2),
                         ("ref2", ref**2), ("normal", g_n))}
     ss = np.linspace(-2 * h, 2 * h, 201)

@@ -315,3 +315,14 @@ def test_domain_bounds_match_the_generated_meshes():
     finally:
         if owns:
             gmsh.finalize()
+
+
+def test_nf_cracks_are_refused_by_the_driver_with_the_field():
+    """Natural fractures validate in a case file but do not run from one yet: the driver
+    names the field instead of running them as traction-free cracks."""
+    from dolfrac import driver
+
+    case = load_case(ROOT / "demos" / "griffith.toml")
+    nf = case.crack[0].model_copy(update={"kind": "NF"})
+    with pytest.raises(driver.RunError, match=r"crack\[0\]\.kind = 'NF'"):
+        driver.build(case.model_copy(update={"crack": (nf,)}))

@@ -17,6 +17,7 @@ pass ``strength(sigma_N) -> τ_c`` instead of ``coulomb``.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import ufl
@@ -36,8 +37,8 @@ def slip(jump_u, n_plus):
     return ufl.dot(jump_u, ufl.as_vector([n_plus[1], -n_plus[0]]))
 
 
-def friction_terms(es, w, z, dS, kN, kT, strength: Callable):
-    """Residual terms of the face tractions above on the NF faces (test z)."""
+def friction_terms(es, w, z, dS, kN, kT, strength: Callable, tag: int = enr.NF_FACE):
+    """Residual terms of the face tractions above on the NF faces tagged ``tag`` (test z)."""
     n = ufl.FacetNormal(es.cmesh)("+")
     jw, jz = es.jump(w), es.jump(z)
     gN, gT = opening(jw, n), slip(jw, n)
@@ -45,14 +46,28 @@ def friction_terms(es, w, z, dS, kN, kT, strength: Callable):
     trial = kT * gT
     tau_c = strength(sigma_n)
     tau = ufl.conditional(ufl.le(abs(trial), tau_c), trial, tau_c * ufl.sign(trial))
-    return (-sigma_n * opening(jz, n) + tau * slip(jz, n)) * dS(enr.NF_FACE)
+    return (-sigma_n * opening(jz, n) + tau * slip(jz, n)) * dS(tag)
 
 
-def nf_face_terms(kN: float, kT: float, phi_f: float, c_f: float = 0.0) -> Callable:
-    """``face_terms(es, w, z, dS)`` for ``ElasticModel.solve``: ``friction_terms`` with
-    penalties k_N, k_T (Pa/m), friction angle φ_f (rad) and cohesion c_f (Pa), as
-    Constants on each cut mesh."""
+@dataclass(frozen=True)
+class NFParameters:
+    """Contact and friction of one natural fracture: penalties k_N, k_T (Pa/m), friction
+    angle φ_f (rad), cohesion c_f (Pa)."""
+
+    kN: float
+    kT: float
+    phi_f: float
+    c_f: float = 0.0
+
+
+def nf_face_terms(params: dict[int, NFParameters]) -> Callable:
+    """``face_terms(es, w, z, dS)`` for ``ElasticModel.solve``: ``friction_terms`` on the
+    faces of each natural fracture k (crack index → ``NFParameters``), the parameters
+    as Constants on each cut mesh."""
     def terms(es, w, z, dS):
-        kn, kt, tan_phi, cf = (fem.Constant(es.cmesh, float(v)) for v in (kN, kT, np.tan(phi_f), c_f))
-        return friction_terms(es, w, z, dS, kn, kt, coulomb(tan_phi, cf))
+        out = []
+        for k, p in sorted(params.items()):
+            kn, kt, tan_phi, cf = (fem.Constant(es.cmesh, float(v)) for v in (p.kN, p.kT, np.tan(p.phi_f), p.c_f))
+            out.append(friction_terms(es, w, z, dS, kn, kt, coulomb(tan_phi, cf), enr.nf_face(k)))
+        return sum(out[1:], out[0])
     return terms
