@@ -53,8 +53,11 @@ def von_mises(sig: np.ndarray, material) -> np.ndarray:
 
 
 def stress_components(sig: np.ndarray, material) -> dict[str, np.ndarray]:
-    """``sxx``, ``syy``, ``sxy``, ``vm`` (Pa) of stresses (n, 2, 2)."""
-    return {"sxx": sig[:, 0, 0], "syy": sig[:, 1, 1], "sxy": sig[:, 0, 1], "vm": von_mises(sig, material)}
+    """``sxx``, ``syy``, ``sxy``, ``vm``, ``s1`` (the maximum in-plane principal stress)
+    (Pa) of stresses (n, 2, 2)."""
+    mean, rad = 0.5 * (sig[:, 0, 0] + sig[:, 1, 1]), np.hypot(0.5 * (sig[:, 0, 0] - sig[:, 1, 1]), sig[:, 0, 1])
+    return {"sxx": sig[:, 0, 0], "syy": sig[:, 1, 1], "sxy": sig[:, 0, 1], "vm": von_mises(sig, material),
+            "s1": mean + rad}
 
 
 def _p1_gradients(x: np.ndarray, u: np.ndarray) -> np.ndarray:

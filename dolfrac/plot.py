@@ -21,7 +21,8 @@ from mpi4py import MPI  # noqa: E402
 from dolfrac import io  # noqa: E402
 from dolfrac.mechanics import ElasticModel, State  # noqa: E402
 
-STRESS_LABELS = {"sxx": "σxx", "syy": "σyy", "sxy": "σxy", "vm": "von Mises stress"}
+STRESS_LABELS = {"sxx": "σxx", "syy": "σyy", "sxy": "σxy", "vm": "von Mises stress",
+                 "s1": "max principal stress"}
 DISPLACEMENT_LABELS = {"ux": ("$u_x$", 0), "uy": ("$u_y$", 1)}
 KIND_STYLE = {"heaviside": ("s", "tab:blue"), "tip": ("^", "tab:orange"), "penetration": ("D", "tab:green")}
 REFERENCE_STYLES = ["--", ":", "-.", (0, (5, 1, 1, 1, 1, 1))] * 4  # dashed variants, black

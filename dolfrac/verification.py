@@ -286,27 +286,43 @@ def volume(h: float = 0.04, steps: int = 3) -> Iterator[dict]:
 FRICTION_PHI, STICK_PHI = np.pi / 10, np.radians(55.0)
 
 
-def _frictional_crack(phi: float, h: float, L: float) -> dict:
-    """A closed crack 2a = 10 m at 50° through the centre of an L square (the 20 m plate
-    of the paper's Fig. 9 is too small for the infinite-plate closed form) under
-    σy = 5 MPa compression on the top edge (bottom roller, bottom-left corner fixed in
-    x), E = 20 GPa, ν = 0.2, c_f = 0, k_N = k_T = 1e4 GPa/m, friction angle φ_f
-    (``forms.contact``). Returns integrals over the crack faces of the slip |g_T|
-    (whole, and in a window |s| < 2h at the centre), of (|g_T| − ref)² and ref² with
-    ref = 4(1 − ν²)/E·τ_eff·√(a² − s²), τ_eff = τ − tan φ_f σ_n, of |g_N| and the
-    window's length, and the reference slip averaged over the window."""
-    from dolfrac.forms.contact import NFParameters, nf_face_terms, slip
+FRICTIONAL = {"a": 5.0, "theta": np.radians(50.0), "E": 20e9, "nu": 0.2, "sigma_y": 5e6, "k": 1e13}
 
-    a, theta, Ef, nuf, sy = 5.0, np.radians(50.0), 20e9, 0.2, 5e6
-    d = np.array([np.cos(theta), np.sin(theta)])
-    md = meshing.build("plate", width=L, height=L, h=2.0,
-                       refine=[{"segment": [(-a * d).tolist(), (a * d).tolist()], "h": h, "width": 30.0}])
-    model = ElasticModel(md, Material(Ef, nuf), Loads(tractions={TOP: (0.0, -sy)}),
+
+def frictional_crack(phi: float, h: float = 0.2, L: float = 100.0, h_far: float = 2.0):
+    """The frictional crack of the paper's Section 3 (Fig. 9) and of verification.md: a
+    closed crack 2a = 10 m at 50° through the centre of an L square under σy = 5 MPa
+    compression on the top edge (bottom roller, bottom-left corner fixed in x),
+    E = 20 GPa, ν = 0.2, c_f = 0, k_N = k_T = 1e4 GPa/m, friction angle φ_f
+    (``forms.contact``); cells of h along the crack growing to h_far over 30 m (a
+    steeper grading makes it ~4 % too stiff). Returns (model, state, τ_eff) with
+    τ_eff = τ − tan φ_f σ_n of the resolved far-field stresses (Pa)."""
+    from dolfrac.forms.contact import NFParameters, nf_face_terms
+
+    c = FRICTIONAL
+    d = np.array([np.cos(c["theta"]), np.sin(c["theta"])])
+    md = meshing.build("plate", width=L, height=L, h=h_far,
+                       refine=[{"segment": [(-c["a"] * d).tolist(), (c["a"] * d).tolist()], "h": h, "width": 30.0}])
+    model = ElasticModel(md, Material(c["E"], c["nu"]), Loads(tractions={TOP: (0.0, -c["sigma_y"])}),
                          [Constraint((1,), boundary=BOTTOM), Constraint((0,), point=(-L / 2, -L / 2))])
-    sn, tau = analytic.resolved_stresses(sy, theta)
-    tau_eff = float(analytic.effective_shear(tau, sn, phi))
-    st = model.solve(enr.Geometry([Crack([-a * d, a * d], kind="NF")], []),
-                     face_terms=nf_face_terms({0: NFParameters(1e13, 1e13, phi)}))
+    sn, tau = analytic.resolved_stresses(c["sigma_y"], c["theta"])
+    st = model.solve(enr.Geometry([Crack([-c["a"] * d, c["a"] * d], kind="NF")], []),
+                     face_terms=nf_face_terms({0: NFParameters(c["k"], c["k"], phi)}))
+    return model, st, float(analytic.effective_shear(tau, sn, phi))
+
+
+def _frictional_crack(phi: float, h: float, L: float) -> dict:
+    """Integrals over the faces of ``frictional_crack``: of the slip |g_T| (whole, and in
+    a window |s| < 2h at the centre), of (|g_T| − ref)² and ref² with
+    ref = 4(1 − ν²)/E·τ_eff·√(a² − s²), of |g_N| and the window's length, and the
+    reference slip averaged over the window."""
+    from dolfrac.forms.contact import slip
+
+    model, st, tau_eff = frictional_crack(phi, h, L)
+    c = FRICTIONAL
+    a, Ef, nuf = c["a"], c["E"], c["nu"]
+    d = np.array([np.cos(c["theta"]), np.sin(c["theta"])])
+    md = model.md
     es = st.es
     _, _, dS = cut_measures(es)
     n, x = ufl.FacetNormal(es.cmesh)("+"), ufl.SpatialCoordinate(es.cmesh)

@@ -58,3 +58,18 @@ def test_base_case_demo_smoke(tmp_path):
         assert (tmp_path / f).stat().st_size > 0
     head = (tmp_path / "one_wing" / "no_cavity" / "pressure.csv").read_text().splitlines()[0].split(",")
     assert {"t", "p_inj", "injected", "stored", "leaked"} <= set(head)
+
+
+def test_frictional_crack_demo(tmp_path):
+    """Section 3, Figs. 9-11: the frictional crack slides; on the 100 m plate its slip is
+    the infinite-plate closed form (max within 3 %), the paper's 20 m plate lets it slide
+    more, the faces stay closed, and at φf = 55° it sticks."""
+    s = _load("frictional_crack").main(["--out", str(tmp_path)])
+    ref = s["closed_form_max_slip_m"]
+    assert s["100 m plate"]["max_slip_m"] == pytest.approx(ref, rel=0.03)
+    assert s["20 m plate (paper)"]["max_slip_m"] > 1.05 * ref
+    for plate in ("100 m plate", "20 m plate (paper)"):
+        assert s[plate]["max_abs_normal_jump_m"] < 1e-3 * ref
+    assert s["stick_max_slip_m"] < 1e-3 * ref
+    for f in ("slip.png", "slip.csv", "s1.png", "summary.json"):
+        assert (tmp_path / f).stat().st_size > 0
