@@ -25,14 +25,14 @@ import dolfrac  # noqa: F401  (first: it imports dolfinx_solver before dolfinx w
 import numpy as np
 
 from dolfrac import analytic, io, plot
-from dolfrac.verification import FRICTIONAL, FRICTION_PHI, STICK_PHI, frictional_crack
+from dolfrac.verification import FRICTION_PHI, FRICTIONAL, FRICTIONAL_DIRECTION, STICK_PHI, frictional_crack
 
 
 def slip_profile(state, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Slip and normal jump (m) at arc positions s (m) along the crack (through the
-    origin at FRICTIONAL["theta"]), from the fields 1e-9 m either side of it."""
-    th = FRICTIONAL["theta"]
-    d, n = np.array([np.cos(th), np.sin(th)]), np.array([-np.sin(th), np.cos(th)])
+    origin along FRICTIONAL_DIRECTION), from the fields 1e-9 m either side of it."""
+    d = FRICTIONAL_DIRECTION
+    n = np.array([-d[1], d[0]])
     x = s[:, None] * d
     up, _ = state.es.evaluate(state.w, state.u_bg, x + 1e-9 * n)
     dn, _ = state.es.evaluate(state.w, state.u_bg, x - 1e-9 * n)

@@ -158,7 +158,6 @@ class HydraulicModel:
                         "snes_divergence_tolerance": 1e6, "snes_linesearch_type": "basic",
                         **(options or {})}
         self.gauss = basix.make_quadrature(basix.CellType.interval, 4)
-        self._affine: bool | None = None  # is the elastic law affine (``problem``)?
 
     # -- one geometry -------------------------------------------------------------
     def space(self, geo: enr.Geometry) -> enr.EnrichedSpace:
@@ -185,10 +184,7 @@ class HydraulicModel:
         if frozen_pressure:
             im, bs = es.columns.blocks[2]
             pins = np.union1d(pins, es.columns.global_indices(2)[: im.size_local * bs]).astype(PETSc.IntType)
-        if self._affine is None:  # the elastic law: checked once (a law is the same at every step)
-            self._affine = slv.is_affine(F_bg, u_bg) and slv.is_affine(F_cut, w)
-        if not self._affine:
-            F_cut, F_fluid = F_cut + F_fluid, None
+        F_cut, F_fluid = m.with_face_terms(F_bg, u_bg, F_cut, w, F_fluid)
         pb = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, pins, F_nonlinear=F_fluid,
                                  prefix=m.prefix + "hf_", options={**self.options, **m.petsc_options})
         pb.rhs_extra = pb.x.duplicate()

@@ -70,6 +70,7 @@ class ElasticModel:
         m = self.bg.mesh
         self.sigma_bg = constitutive(fem.Constant(m, material.E), fem.Constant(m, material.nu), material.plane)
         self.lc_bg = el.LoadConstants.create(m, loads, self.boundary_ids)
+        self._affine: bool | None = None  # is the elastic law affine (``with_face_terms``)?
 
     def _constrained_nodes(self, constraints: list[Constraint]) -> list[np.ndarray]:
         """Local node indices constrained in x and in y."""
@@ -117,15 +118,22 @@ class ElasticModel:
         pinned = slv.dirichlet_dofs(es, self.constrained_nodes)
         F_faces = None
         if face_terms is not None:
-            F_faces = face_terms(es, w, ufl.TestFunction(es.W), el.cut_measures(es)[2])
-            if not (slv.is_affine(F_bg, u_bg) and slv.is_affine(F_cut, w)):
-                F_cut, F_faces = F_cut + F_faces, None
+            F_cut, F_faces = self.with_face_terms(F_bg, u_bg, F_cut, w,
+                                                  face_terms(es, w, ufl.TestFunction(es.W), el.cut_measures(es)[2]))
         problem = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, pinned, prefix=self.prefix,
                                       options=self.petsc_options, linear=face_terms is None,
                                       F_nonlinear=F_faces)
         t["forms+assembly"] = time.perf_counter() - t0
         problem.solve()
         return State(es, u_bg, w, problem, self.sigma_bg, sigma_cut, t)
+
+    def with_face_terms(self, F_bg, u_bg, F_cut, w, F_faces):
+        """(F_cut, F_nonlinear) for ``EnrichedProblem``: the nonlinear face terms kept
+        apart when the elastic law is affine (checked once per model: the law is the
+        same on every geometry), so that its Jacobian is assembled once; else merged."""
+        if self._affine is None:
+            self._affine = slv.is_affine(F_bg, u_bg) and slv.is_affine(F_cut, w)
+        return (F_cut, F_faces) if self._affine else (F_cut + F_faces, None)
 
     def sifs(self, state: State, radii: tuple[float, ...] = (0.6, 0.8, 1.0), r_max: float = 10.0) -> list[dict]:
         """K_I, K_II (Pa·m^½) and J (J/m²) at each tip for the domain radii

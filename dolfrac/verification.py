@@ -12,6 +12,7 @@ Values are identical on every MPI rank (point values are reduced across ranks).
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable, Iterator
 
@@ -284,9 +285,8 @@ def volume(h: float = 0.04, steps: int = 3) -> Iterator[dict]:
 
 
 FRICTION_PHI, STICK_PHI = np.pi / 10, np.radians(55.0)
-
-
 FRICTIONAL = {"a": 5.0, "theta": np.radians(50.0), "E": 20e9, "nu": 0.2, "sigma_y": 5e6, "k": 1e13}
+FRICTIONAL_DIRECTION = np.array([np.cos(FRICTIONAL["theta"]), np.sin(FRICTIONAL["theta"])])  # along the crack
 
 
 def frictional_crack(phi: float, h: float = 0.2, L: float = 100.0, h_far: float = 2.0):
@@ -299,8 +299,7 @@ def frictional_crack(phi: float, h: float = 0.2, L: float = 100.0, h_far: float 
     τ_eff = τ − tan φ_f σ_n of the resolved far-field stresses (Pa)."""
     from dolfrac.forms.contact import NFParameters, nf_face_terms
 
-    c = FRICTIONAL
-    d = np.array([np.cos(c["theta"]), np.sin(c["theta"])])
+    c, d = FRICTIONAL, FRICTIONAL_DIRECTION
     md = meshing.build("plate", width=L, height=L, h=h_far,
                        refine=[{"segment": [(-c["a"] * d).tolist(), (c["a"] * d).tolist()], "h": h, "width": 30.0}])
     model = ElasticModel(md, Material(c["E"], c["nu"]), Loads(tractions={TOP: (0.0, -c["sigma_y"])}),
@@ -311,6 +310,7 @@ def frictional_crack(phi: float, h: float = 0.2, L: float = 100.0, h_far: float 
     return model, st, float(analytic.effective_shear(tau, sn, phi))
 
 
+@functools.lru_cache(maxsize=4)  # ``stick`` compares with the sliding case ``friction`` solved
 def _frictional_crack(phi: float, h: float, L: float) -> dict:
     """Integrals over the faces of ``frictional_crack``: of the slip |g_T| (whole, and in
     a window |s| < 2h at the centre), of (|g_T| − ref)² and ref² with
@@ -319,15 +319,13 @@ def _frictional_crack(phi: float, h: float, L: float) -> dict:
     from dolfrac.forms.contact import slip
 
     model, st, tau_eff = frictional_crack(phi, h, L)
-    c = FRICTIONAL
-    a, Ef, nuf = c["a"], c["E"], c["nu"]
-    d = np.array([np.cos(c["theta"]), np.sin(c["theta"])])
+    a, Ef, nuf = FRICTIONAL["a"], FRICTIONAL["E"], FRICTIONAL["nu"]
     md = model.md
     es = st.es
     _, _, dS = cut_measures(es)
     n, x = ufl.FacetNormal(es.cmesh)("+"), ufl.SpatialCoordinate(es.cmesh)
     jump = es.jump(st.w)
-    s = ufl.dot(x, ufl.as_vector(d.tolist()))
+    s = ufl.dot(x, ufl.as_vector(FRICTIONAL_DIRECTION.tolist()))
     ref = 4.0 * tau_eff / analytic.plane_strain_modulus(Ef, nuf) * ufl.sqrt(ufl.max_value(a**2 - s**2, 0.0))
     win = ufl.conditional(ufl.lt(abs(s), 2 * h), 1.0, 0.0)
     g_t, g_n = abs(slip(jump, n)), abs(opening(jump, n))
