@@ -51,7 +51,7 @@ from mpi4py import MPI
 
 from dolfrac import driver, io, plot
 from dolfrac.case import load_case
-from dolfrac.levelset import Cavity
+from dolfrac.xfem.geometry import Cavity
 
 HERE = Path(__file__).parent
 

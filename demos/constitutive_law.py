@@ -24,11 +24,12 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from dolfrac import analytic, enrichment as enr, meshing
+from dolfrac import analytic, meshing, xfem
 from dolfrac.forms.elasticity import Loads, Material, cut_measures, linear_elastic, opening
 from dolfrac.io import write_json
-from dolfrac.levelset import Crack
-from dolfrac.mechanics import Constraint, ElasticModel
+from dolfrac.models.elastic import Constraint, ElasticModel
+from dolfrac.xfem import fields
+from dolfrac.xfem.geometry import Crack
 
 
 def layered(E, nu, plane):
@@ -50,7 +51,7 @@ def opening_volume(state) -> float:
     es = state.es
     _, _, dS = cut_measures(es)
     n = ufl.FacetNormal(es.cmesh)
-    V = fem.assemble_scalar(fem.form(opening(es.jump(state.w), n("+")) * dS(enr.HF_FACE)))
+    V = fem.assemble_scalar(fem.form(opening(fields.jump(es, state.w), n("+")) * dS(xfem.HF_FACE)))
     return es.comm.allreduce(V, op=MPI.SUM)
 
 
@@ -65,7 +66,7 @@ def main(argv=None):
     for name, law in (("hooke", linear_elastic), ("layered (E_y = E/2)", layered)):
         model = ElasticModel(md, mat, Loads(tractions={4: (0.0, 1e6)}),
                              [Constraint((1,), boundary=3), Constraint((0,), point=(0.0, -15.0))], constitutive=law)
-        state = model.solve(enr.Geometry([Crack([[-1.0, 0.0], [1.0, 0.0]])]))
+        state = model.solve(xfem.Geometry([Crack([[-1.0, 0.0], [1.0, 0.0]])]))
         results[name] = {"opening_volume_m2": opening_volume(state)}
     ref = 2 * np.pi * 1e6 * 1.0**2 / analytic.plane_strain_modulus(mat.E, mat.nu)
     results["hooke"]["infinite_plate_reference_m2"] = ref

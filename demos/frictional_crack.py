@@ -25,6 +25,7 @@ import dolfrac  # noqa: F401  (first: it imports dolfinx_solver before dolfinx w
 import numpy as np
 
 from dolfrac import analytic, io, plot
+from dolfrac.xfem import evaluate
 from dolfrac.verification import FRICTION_PHI, FRICTIONAL, FRICTIONAL_DIRECTION, STICK_PHI, frictional_crack
 
 
@@ -34,8 +35,8 @@ def slip_profile(state, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     d = FRICTIONAL_DIRECTION
     n = np.array([-d[1], d[0]])
     x = s[:, None] * d
-    up, _ = state.es.evaluate(state.w, state.u_bg, x + 1e-9 * n)
-    dn, _ = state.es.evaluate(state.w, state.u_bg, x - 1e-9 * n)
+    up, _ = evaluate.at_points(state.es, state.w, state.u_bg, x + 1e-9 * n)
+    dn, _ = evaluate.at_points(state.es, state.w, state.u_bg, x - 1e-9 * n)
     jump = up - dn
     return np.abs(jump @ d), jump @ n
 

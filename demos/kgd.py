@@ -86,12 +86,12 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from dolfrac import analytic, io, plot, verification
-from dolfrac import enrichment as enr
-from dolfrac import propagation as prop
+from dolfrac import analytic, io, plot, verification, xfem
 from dolfrac.forms.elasticity import cut_measures, opening
-from dolfrac.hydraulic import moving_start, propagate
+from dolfrac.models.hydraulic import moving_start, propagate
+from dolfrac.propagation import advance as adv
 from dolfrac.solver import SolveError
+from dolfrac.xfem import fields
 
 # ## Parameters
 #
@@ -191,8 +191,8 @@ def tip_columns(rec: dict) -> dict:
 def stored_volume_form(rec: dict) -> float:
     es, w = rec["es"], rec["state"].w
     _, _, dS = cut_measures(es)
-    aperture = opening(es.jump(w), ufl.FacetNormal(es.cmesh)("+"))
-    V = fem.assemble_scalar(fem.form(aperture * dS(enr.HF_FACE)))
+    aperture = opening(fields.jump(es, w), ufl.FacetNormal(es.cmesh)("+"))
+    V = fem.assemble_scalar(fem.form(aperture * dS(xfem.HF_FACE)))
     return es.comm.allreduce(V, op=MPI.SUM)
 
 
@@ -255,7 +255,7 @@ def main(argv=None) -> dict:
 
     t_start = time.perf_counter()
     md, hm, geo = build(args.h, args.regime, final_l, args.tip)
-    obstacles = prop.Obstacles(md.bounds, [], [])
+    obstacles = adv.Obstacles(md.bounds, [], [])
     fs = moving_start(hm, geo, obstacles, args.increment) if moving else None
     csv_path = args.out / "kgd.csv"
     rows: list[dict] = []

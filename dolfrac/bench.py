@@ -48,11 +48,11 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from dolfrac import analytic, meshing
-from dolfrac import enrichment as enr
+from dolfrac import xfem
 from dolfrac import solver as slv
 from dolfrac.forms import elasticity as el
-from dolfrac.levelset import Crack
-from dolfrac.mechanics import Constraint, ElasticModel, State
+from dolfrac.xfem.geometry import Crack
+from dolfrac.models.elastic import Constraint, ElasticModel, State
 
 E, NU = 30e9, 0.2
 WIDTH, HEIGHT = 10.0, 30.0
@@ -103,13 +103,13 @@ def time_ksp(K: PETSc.Mat, b: PETSc.Vec, x: PETSc.Vec, prefix: str, repeat: int 
     """Best wall time (max over ranks) of a fresh KSP (preonly + LU/MUMPS) set up on K
     and solving K x = b: symbolic + numeric factorisation + triangular solves."""
     comm = K.getComm().tompi4py()
-    slv.set_options(prefix, KSP_OPTIONS)
     best = np.inf
     for _ in range(repeat):
         ksp = PETSc.KSP().create(comm)
         ksp.setOptionsPrefix(prefix)
         ksp.setOperators(K)
-        ksp.setFromOptions()
+        with slv.options_set(prefix, KSP_OPTIONS):
+            ksp.setFromOptions()
         comm.Barrier()
         t0 = time.perf_counter()
         ksp.setUp()
@@ -206,7 +206,7 @@ def measure(n_cells: int, comm=MPI.COMM_WORLD, cold_jit: bool = True, repeat: in
     t["model setup"] = _max(comm, time.perf_counter() - t0)
 
     # enriched space: the same calls as ElasticModel.solve
-    geo = enr.Geometry([Crack([[-1.0, 0.0], [1.0, 0.0]])])
+    geo = xfem.Geometry([Crack([[-1.0, 0.0], [1.0, 0.0]])])
     comm.Barrier()
     es = model.space(geo)
     for k in ("classify+node sets", "cut+integration mesh", "P"):
@@ -221,9 +221,9 @@ def measure(n_cells: int, comm=MPI.COMM_WORLD, cold_jit: bool = True, repeat: in
     _create_forms(F_bg, F_cut, u_bg, w, {})  # fills the default cache if it is empty
     comm.Barrier()
     t["forms (cached)"] = _max(comm, _create_forms(F_bg, F_cut, u_bg, w, {}))
-    pinned = slv.dirichlet_dofs(es, model.constrained_nodes)
-    problem = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, pinned, prefix=model.prefix,
-                                  options=model.petsc_options, linear=True)
+    problem = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, petsc_options_prefix=model.prefix,
+                                  constraints=slv.Constraints(model.constrained_dofs(es)),
+                                  petsc_options=model.petsc_options, linear=True)
     n_assemble = [1]  # the constructor assembles K once
     assemble = problem._assemble_K
 

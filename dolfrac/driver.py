@@ -28,14 +28,13 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from dolfrac import analytic
-from dolfrac import enrichment as enr
-from dolfrac import meshing
+from dolfrac import analytic, meshing, xfem
 from dolfrac import propagation as prop
 from dolfrac.forms.elasticity import Loads, Material
-from dolfrac.levelset import Cavity, Crack
-from dolfrac.mechanics import Constraint, ElasticModel
+from dolfrac.models.elastic import Constraint, ElasticModel
+from dolfrac.propagation import advance as adv
 from dolfrac.solver import SolveError
+from dolfrac.xfem.geometry import Cavity, Crack
 
 BOUNDARY_NAMES = ("left", "right", "bottom", "top")
 ADVANCE_TOL = 1e-2  # tips within 1 % of the critical K_e advance together
@@ -50,8 +49,8 @@ class Setup:
     """Everything a run needs, built from a case."""
 
     model: ElasticModel
-    geometry: enr.Geometry
-    obstacles: prop.Obstacles
+    geometry: xfem.Geometry
+    obstacles: adv.Obstacles
     increment: float = 0.0
     max_steps: int = 0
 
@@ -111,15 +110,15 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None) -> Setup:
         for e, flag in ((0, cracks[-1].tip_start), (1, cracks[-1].tip_end)):
             cracks[-1].state[e] = "active" if flag else "none"
     cavities = [Cavity(np.asarray(c.center, float), *c.axes, np.radians(c.angle_deg)) for c in case.cavity]
-    obstacles = prop.Obstacles(md.bounds, list(md.holes), cavities)
+    obstacles = adv.Obstacles(md.bounds, list(md.holes), cavities)
     p = case.propagation
-    return Setup(model, enr.Geometry(cracks, cavities), obstacles,
+    return Setup(model, xfem.Geometry(cracks, cavities), obstacles,
                  p.increment if p else 0.0, p.max_steps if p else 0)
 
 
 # -- geometry state (restart) ---------------------------------------------------------
 
-def save_geometry(path: Path, geo: enr.Geometry, step: int, comm) -> None:
+def save_geometry(path: Path, geo: xfem.Geometry, step: int, comm) -> None:
     if comm.rank == 0:
         data = {"step": step,
                 "cracks": [{"points": c.points.tolist(), "tip_start": c.tip_start, "tip_end": c.tip_end,
@@ -128,7 +127,7 @@ def save_geometry(path: Path, geo: enr.Geometry, step: int, comm) -> None:
         path.write_text(json.dumps(data))
 
 
-def load_geometry(path: Path, geo: enr.Geometry) -> int:
+def load_geometry(path: Path, geo: xfem.Geometry) -> int:
     """Replace the cracks of ``geo`` by those saved in ``path``; returns the step."""
     data = json.loads(Path(path).read_text())
     geo.cracks[:] = [Crack(np.array(c["points"]), c["tip_start"], c["tip_end"], c["kind"], list(c["state"]))
@@ -153,7 +152,7 @@ def _nudge(model: ElasticModel, p: np.ndarray, d: np.ndarray, h: float) -> np.nd
     comm = bg.mesh.comm
     for k in range(6):
         q = p + k * 1e-3 * h * d
-        from dolfrac.cut import barycentric
+        from dolfrac.xfem.cut import barycentric
 
         lam = barycentric(cx[near], np.broadcast_to(q, (len(near), 1, 2)).copy())[:, 0] if len(near) else np.ones((0, 3))
         inside = np.all(lam >= -1e-12, axis=1)
@@ -263,11 +262,11 @@ def _step(setup: Setup, step: int, out_dir: Path, writer, timer: Timer, summary:
         for t in np.nonzero(crit)[0]:
             tip = tips[t]
             h = state.es.tip_h[t]
-            q, event, j = prop.advance(tip.position, tip.direction, float(alpha[t]), setup.increment,
+            q, event, j = adv.advance(tip.position, tip.direction, float(alpha[t]), setup.increment,
                                        setup.obstacles, overshoot=0.1 * h)
             if event == "active":
-                q = _nudge(model, q, prop.kinked_direction(tip.direction, float(alpha[t])), h)
-            prop.grow(geo, tip, q, event, j)
+                q = _nudge(model, q, adv.kinked_direction(tip.direction, float(alpha[t])), h)
+            adv.grow(geo, tip, q, event, j)
         timer.add("advance", time.perf_counter() - t0)
         summary["steps"] = step + 1
     summary["last_sifs"] = [{k: v for k, v in s.items() if k != "radii"} for s in sifs]
@@ -343,8 +342,8 @@ def _Km(case, setup: Setup) -> float:
 
 def _hydraulic_model(case, setup: Setup):
     """The HF fed at ``case.injection_point()``; errors name the case field."""
-    from dolfrac.asymptote import TipCondition
-    from dolfrac.hydraulic import Fluid, HydraulicModel
+    from dolfrac.models.hydraulic import Fluid, HydraulicModel
+    from dolfrac.propagation.asymptote import TipCondition
 
     p = case.propagation
     inj = np.asarray(case.injection_point(), float)
@@ -366,8 +365,8 @@ def run_hydraulic(case, out_dir: Path, restart=None, progress: bool = True) -> d
     ``tips.csv`` (tips, SIFs), ``pressure.csv`` (time, injection pressure, injected,
     stored and leaked volume), ParaView fields, and ``summary.json`` (with the largest
     volume-balance error, Newton and Δt-search counts)."""
-    from dolfrac import hydraulic
     from dolfrac import io as dio
+    from dolfrac.models import hydraulic
 
     comm = MPI.COMM_WORLD
     if restart is not None:
@@ -412,7 +411,7 @@ def run_hydraulic(case, out_dir: Path, restart=None, progress: bool = True) -> d
         geo = setup.geometry
         on = [t for t in rec["es"].tips if geo.cracks[t.crack].state[0 if t.end == 0 else 1] == "active"]
         if case.propagation.stop_past_cavities and geo.cavities and all(
-                prop.past_cavities(t, geo.cavities) for t in on):
+                adv.past_cavities(t, geo.cavities) for t in on):
             summary["stopped"] = "every active tip is past the cavities"
             return True
         return False

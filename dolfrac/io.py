@@ -28,8 +28,8 @@ import numpy as np
 from dolfinx import common, fem, io as dio
 from mpi4py import MPI
 
-from dolfrac import cut
-from dolfrac.mechanics import ElasticModel, State, hooke
+from dolfrac.models.elastic import ElasticModel, State, cut_stresses, std_stresses
+from dolfrac.xfem import cut, evaluate
 
 STRESS_NAMES = ("sxx", "syy", "sxy", "vm")
 HAS_ADIOS2 = common.has_adios2
@@ -60,22 +60,6 @@ def stress_components(sig: np.ndarray, material) -> dict[str, np.ndarray]:
             "s1": mean + rad}
 
 
-def _p1_gradients(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Gradients (n, 2, 2), ∂u_k/∂x_d, of the P1 fields u (n, 3, 2) on triangles x (n, 3, 2)."""
-    T = np.stack([x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]], axis=2)
-    dlam = np.linalg.solve(np.transpose(T, (0, 2, 1)), np.array([[-1.0, 1.0, 0.0], [-1.0, 0.0, 1.0]])[None])
-    return np.einsum("ndj,njk->nkd", dlam, u)
-
-
-def std_cells(model: ElasticModel, state: State):
-    """Vertices (n, 3, 2) (m), vertex displacements (n, 3, 2) (m) and stresses (n, 2, 2)
-    (Pa) of the owned standard-region background cells."""
-    bg, cells = state.es.bg, state.es.std_cells
-    x = bg.cells_x(cells)
-    u = state.u_bg.x.array.reshape(-1, 2)[bg.cell_nodes[cells]]
-    return x, u, hooke(model.material, _p1_gradients(x, u))
-
-
 def _cut_vertices(state: State):
     """DG1 space on the cut mesh, its dofs (nc, 3) on the owned sub-cells, their
     vertices (nc, 3, 2) (m) and the displacement of Eq. (7) there (nc, 3, 2) (m),
@@ -89,25 +73,15 @@ def _cut_vertices(state: State):
     d = x.mean(axis=1, keepdims=True) - x
     size = np.sqrt(2 * np.abs(cut.triangle_area(x)))
     xp = x + 1e-9 * size[:, None, None] * d / np.linalg.norm(d, axis=2, keepdims=True)
-    u, _ = es.evaluate_cut(state.w, np.repeat(np.arange(nc), 3), xp.reshape(-1, 2))
+    u, _ = evaluate.in_cells(es, state.w, np.repeat(np.arange(nc), 3), xp.reshape(-1, 2))
     return V1, dofs, x, u.reshape(nc, 3, 2)
-
-
-def cut_stresses(model: ElasticModel, state: State) -> tuple[np.ndarray, np.ndarray]:
-    """Stresses (nc, 2, 2) (Pa) at the centroids of the owned sub-cells, and their areas (m²)."""
-    es = state.es
-    cm = es.cmesh
-    nc = cm.topology.index_map(2).size_local
-    vx = cm.geometry.x[:, :2][cm.geometry.dofmaps[0][:nc]]
-    _, g = es.evaluate_cut(state.w, np.arange(nc), vx.mean(axis=1))
-    return hooke(model.material, g), np.abs(cut.triangle_area(vx))
 
 
 def cut_cells(model: ElasticModel, state: State):
     """Vertices (nc, 3, 2), discontinuous vertex displacements (nc, 3, 2) and centroid
     stresses (nc, 2, 2) of the owned sub-cells (m, m, Pa)."""
     _, _, x, u = _cut_vertices(state)
-    return x, u, cut_stresses(model, state)[0]
+    return x, u, cut_stresses(state)[1]
 
 
 def cut_displacement(state: State) -> fem.Function:
@@ -126,8 +100,8 @@ def background_stress(model: ElasticModel, state: State) -> np.ndarray:
     es = state.es
     n = es.bg.n_owned
     out = np.full((n, 2, 2), np.nan)
-    out[es.std_cells] = std_cells(model, state)[2]
-    sig, area = cut_stresses(model, state)
+    out[es.imesh.std_cells] = std_stresses(model, state)[2]
+    _, sig, area = cut_stresses(state)
     wsum = np.bincount(es.parent, area, minlength=n)
     mean = np.stack([np.bincount(es.parent, area * s, minlength=n) for s in sig.reshape(-1, 4).T], axis=1)
     has = np.unique(es.parent)
@@ -166,7 +140,7 @@ def write_cut(path: Path, model: ElasticModel, state: State, t: float) -> Path:
     cm = state.es.cmesh
     _mkdir(path.parent, cm.comm)
     u = cut_displacement(state)
-    comps = stress_components(cut_stresses(model, state)[0], model.material)
+    comps = stress_components(cut_stresses(state)[1], model.material)
     fields = [u]
     for name in STRESS_NAMES:
         fields.append(_dg0(cm, name))

@@ -19,7 +19,7 @@ from matplotlib.tri import Triangulation  # noqa: E402
 from mpi4py import MPI  # noqa: E402
 
 from dolfrac import io  # noqa: E402
-from dolfrac.mechanics import ElasticModel, State  # noqa: E402
+from dolfrac.models.elastic import ElasticModel, State, std_stresses  # noqa: E402
 
 STRESS_LABELS = {"sxx": "σxx", "syy": "σyy", "sxy": "σxy", "vm": "von Mises stress",
                  "s1": "max principal stress"}
@@ -55,7 +55,7 @@ def _field_values(model: ElasticModel, field: str, sig: np.ndarray, u: np.ndarra
 
 def _local_triangles(model: ElasticModel, state: State):
     """Vertices, vertex displacements and stresses of the owned standard cells and sub-cells."""
-    xs, us, ss = io.std_cells(model, state)
+    xs, us, ss = std_stresses(model, state)
     xc, uc, sc = io.cut_cells(model, state)
     return np.concatenate([xs, xc]), np.concatenate([us, uc]), np.concatenate([ss, sc])
 

@@ -1,21 +1,30 @@
-"""Monolithic PETSc SNES on the enriched system.
+"""The monolithic nonlinear problem on an enriched space, solved by PETSc SNES.
 
-The unknown is the background vector U = [u_std | enriched dofs (| pressure ...)]
-(``EnrichedSpace.columns``). The residual and Jacobian are assembled by DOLFINx on
-the background standard region and on the cut mesh from the UFL forms, stacked as
-[background V | cut W] rows, and pulled back with the prolongation P:
+The unknown is the vector U of an ``EnrichedSpace``'s named blocks ("u" standard
+displacement, "enriched", and "p" fluid pressure with a fluid). The residual and
+Jacobian are assembled by DOLFINx on the background standard region and on the cut
+mesh from UFL forms, stacked as [background V | cut W] rows, and pulled back with the
+prolongation P:
 
-    F(U) = Pᵀ r(P U),     K(U) = Pᵀ A(P U) P     (MatPtAP).
+    F(U) = Pᵀ r(P U) + s + Σ_j c_j U_j b_j,     K(U) = Σ_parts Pᵀ A(P U) P + Σ_j c_j b_j e_jᵀ,
 
-Dirichlet constraints (on standard dofs) and dofs without stiffness (nodes whose
-support is all inside a cavity) are pinned: F_i = U_i, K_ii = 1. Convergence is the
-paper's Eq. (14), ‖δU‖ ≤ 10⁻⁶‖U‖ (``-snes_stol``), or a small residual; every solver
-knob is a PETSc option under the problem's prefix (default ``dolfrac_``).
+with s a source vector and b_j the load columns of single unknowns (e.g. the wellbore
+pressure on the wellbore wall). Constrained dofs (Dirichlet, and the void dofs of the
+enriched space: nodes whose support lies inside cavities) are held at their values:
+F_i = U_i − value_i, K_ii = 1. Convergence is the paper's Eq. (14),
+‖δU‖ ≤ 10⁻⁶‖U‖ (``-snes_stol``), or a small residual.
+
+The shape follows ``dolfinx.fem.petsc.NonlinearProblem``: the problem takes its forms,
+unknown fields, source, load columns and constraints as arguments, needs an options
+prefix, sets its PETSc options (defaults only where the caller set nothing), calls
+``setFromOptions`` and removes them from the global database again, and frees its
+PETSc objects in ``destroy`` (or as a context manager).
 """
 
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +47,21 @@ DEFAULT_OPTIONS = {
 }
 
 
+@contextmanager
+def options_set(prefix: str, options: dict):
+    """PETSc ``options`` (names without the leading "-") set in the global database under
+    ``prefix`` while the block runs (call ``setFromOptions`` inside it), removed again
+    afterwards, so that they reach only the objects configured there."""
+    db = PETSc.Options()
+    for k, v in options.items():
+        db[f"{prefix}{k}"] = v
+    try:
+        yield
+    finally:
+        for k in options:
+            db.delValue(f"{prefix}{k}")
+
+
 class SolveError(RuntimeError):
     """A solve that did not converge; ``history`` holds the residual norms."""
 
@@ -46,10 +70,29 @@ class SolveError(RuntimeError):
         self.reason, self.history = reason, history
 
 
-def set_options(prefix: str, options: dict) -> None:
-    opts = PETSc.Options()
-    for k, v in options.items():
-        opts[f"{prefix}{k}"] = v
+@dataclass
+class Constraints:
+    """Unknowns held at given values: global indices ``dofs`` (owned by this rank) and
+    their ``values`` (zero unless set; the caller may change the values between
+    solves, not the dofs)."""
+
+    dofs: np.ndarray
+    values: np.ndarray | None = None
+
+    def __post_init__(self):
+        self.dofs = np.unique(np.asarray(self.dofs, dtype=PETSc.IntType))
+        self.values = np.zeros(len(self.dofs)) if self.values is None else np.asarray(self.values, float)
+
+
+@dataclass
+class ColumnLoad:
+    """A load proportional to one unknown: F += scale·U_column·Pᵀ[b_bg; b_cut], with b
+    the linear forms ``L_bg`` (test: the background V) and ``L_cut`` (test: the cut W)."""
+
+    column: int
+    L_bg: object
+    L_cut: object
+    scale: float = 1.0
 
 
 @dataclass
@@ -72,49 +115,60 @@ def is_affine(F, u: fem.Function) -> bool:
     return expand_derivatives(ufl.derivative(ufl.derivative(F, u), u)).empty()
 
 
+@dataclass
+class Counters:
+    """Every Newton solve of a problem, failed ones included: solves, iterations."""
+
+    solves: int = 0
+    iterations: int = 0
+    failures: int = 0
+
+
 class EnrichedProblem:
-    """Residual/Jacobian of (F_bg, F_cut) on an ``EnrichedSpace``, solved by SNES.
+    """Residual/Jacobian of (F_bg, F_cut [+ F_faces]) on an ``EnrichedSpace``, solved by SNES.
 
-    ``u_bg`` (Function on bg.V) and ``w`` (Function on es.W) are the coefficient
-    fields the forms were written in; ``pinned`` are constrained columns (global
-    indices of U owned by this rank), e.g. from ``dirichlet_dofs``, held at
-    ``pin_values`` (zero unless set; start from x = those values).
-
-    ``F_nonlinear`` (a cut-mesh form, test on es.W) is added to F_cut. Given it,
-    F_bg and F_cut must be affine in the unknowns (``is_affine``): their Jacobian is
-    assembled once, and only F_nonlinear's (the HF faces: few facets) at each Newton
-    iteration.
+    ``u_bg`` (Function on bg.V) and ``w`` (Function on es.W) are the coefficient fields
+    the forms are written in. ``F_faces`` (a cut-mesh form, test on es.W) is added to
+    F_cut; given it, F_bg and F_cut must be affine in the unknowns (``is_affine``):
+    their Jacobian is assembled once, and only F_faces' (crack faces: few facets) at
+    each Newton iteration. ``source``: a vector (layout of U, owned by the caller, who
+    may change its values between solves) added to F. ``column_loads``: loads
+    proportional to single unknowns. ``constraints``: held unknowns (the void dofs of
+    the space are added, held at 0). ``linear``: one linear solve (``ksponly``).
     """
 
-    def __init__(self, es, F_bg, F_cut, u_bg: fem.Function, w: fem.Function,
-                 pinned: np.ndarray, prefix: str = "dolfrac_", options: dict | None = None,
-                 linear: bool = False, jit_options: dict | None = None, F_nonlinear=None):
+    def __init__(self, es, F_bg, F_cut, u_bg: fem.Function, w: fem.Function, *, petsc_options_prefix: str,
+                 F_faces=None, source: PETSc.Vec | None = None, column_loads: tuple[ColumnLoad, ...] = (),
+                 constraints: Constraints | None = None, petsc_options: dict | None = None,
+                 linear: bool = False, jit_options: dict | None = None):
+        if not petsc_options_prefix:
+            raise ValueError("EnrichedProblem: petsc_options_prefix is required")
         self.es, self.u_bg, self.w = es, u_bg, w
-        # wall times (s): Jacobian assembly and PᵀAP, residual assembly, Newton solves and
-        # the rest of them (the linear solves)
-        self.timings = {"assembly": 0.0, "PtAP": 0.0, "residual": 0.0, "Newton": 0.0, "linear solve": 0.0}
+        # wall times (s): Jacobian assembly, PᵀAP (and the sum of the parts), residual
+        # assembly, the constraints, Newton solves and the rest of them (the linear solves)
+        self.timings = {"assembly": 0.0, "PtAP": 0.0, "residual": 0.0, "constraints": 0.0, "Newton": 0.0,
+                        "linear solve": 0.0}
+        self.counters = Counters()
         t0 = time.perf_counter()
         jit = jit_options or {}
-        F_all = F_cut if F_nonlinear is None else F_cut + F_nonlinear
+        F_all = F_cut if F_faces is None else F_cut + F_faces
         self.F = [fem.form(F_bg, jit_options=jit), fem.form(F_all, jit_options=jit)]
-        J_bg = ufl.derivative(F_bg, u_bg)
-        J_cut = ufl.derivative(F_cut, w)
-        self.J = [[fem.form(J_bg, jit_options=jit), None], [None, fem.form(J_cut, jit_options=jit)]]
-        self.A = fpetsc.create_matrix(self.J)
+        J = [[fem.form(ufl.derivative(F_bg, u_bg), jit_options=jit), None],
+             [None, fem.form(ufl.derivative(F_cut, w), jit_options=jit)]]
         P = es.P
         self.P = P
-        # with F_nonlinear, F_bg and F_cut are affine (their part is assembled once) and
-        # only F_nonlinear's (cut mesh, e.g. the HF faces) is re-assembled at each iteration
-        self._parts = [_JacobianPart(self.A, self.J, P, constant=F_nonlinear is not None)]
-        if F_nonlinear is not None:
-            J_nl = fem.form(ufl.derivative(F_nonlinear, w), jit_options=jit)
+        self._parts = [_JacobianPart(fpetsc.create_matrix(J), J, P, constant=F_faces is not None)]
+        self.A, self.J = self._parts[0].A, J  # the stacked [background | cut] matrix and its forms
+        if F_faces is not None:
+            J_nl = fem.form(ufl.derivative(F_faces, w), jit_options=jit)
             r0 = P.getOwnershipRange()[0]
-            nb = 2 * es.bg.imap.size_local
             nw = es.W.dofmap.index_map.size_local * es.W.dofmap.index_map_bs
-            rows = PETSc.IS().createStride(nw, r0 + nb, 1, comm=es.comm)
+            rows = PETSc.IS().createStride(nw, r0 + 2 * es.bg.imap.size_local, 1, comm=es.comm)
             cols = PETSc.IS().createStride(P.getLocalSize()[1], P.getOwnershipRangeColumn()[0], 1, comm=es.comm)
             self._parts.append(_JacobianPart(fpetsc.create_matrix(J_nl), J_nl, P.createSubMatrix(rows, cols),
                                              constant=False))
+            rows.destroy()
+            cols.destroy()
         self.timings["forms"] = time.perf_counter() - t0
         self.x = P.createVecRight()
         self._y = P.createVecLeft()
@@ -122,30 +176,44 @@ class EnrichedProblem:
         self.b = [fpetsc.create_vector(f.function_spaces[0]) for f in self.F]
         self.nb = 2 * es.bg.imap.size_local
         self.nw = es.W.dofmap.index_map.size_local * es.W.dofmap.index_map_bs
-        self.prefix = prefix
-        opts = dict(DEFAULT_OPTIONS)
-        if linear:
-            opts["snes_type"] = "ksponly"
-            opts.pop("snes_linesearch_type")
-        opts.update(options or {})
-        set_options(prefix, opts)
+        self.source = source
         self.linear = linear
-        self.rhs_extra: PETSc.Vec | None = None  # a constant added to F (fluid sources)
-        self.column_loads: list[tuple[int, PETSc.Vec, float]] = []  # (j, b, scale): F += scale·U_j·b
+        c = constraints or Constraints(np.empty(0, PETSc.IntType))
+        void = np.setdiff1d(es.void_dofs(), c.dofs)
+        self.constraints = Constraints(np.concatenate([c.dofs, void]), np.concatenate([c.values, np.zeros(len(void))]))
+        self._columns = [(cl.column, self._column_vector(cl), cl.scale) for cl in column_loads]
         self.K = None
+        self._fixed = self._fixed_part()
         self._assemble_K(self.x)
-        self.pinned = self._with_void_dofs(np.asarray(pinned, dtype=PETSc.IntType))
-        self.pin_values = np.zeros(len(self.pinned))  # F_i = U_i − value on the pinned dofs
-        self._apply_pins(self.K)
+        self._check_stiffness()
         self._K_current = True  # K holds the Jacobian at self.x (reused once if linear)
         self.snes = PETSc.SNES().create(es.comm)
-        self.snes.setOptionsPrefix(prefix)
         self.f = P.createVecRight()
         self.snes.setFunction(self._F, self.f)
         self.snes.setJacobian(self._J, self.K)
-        self.snes.setFromOptions()
+        self.prefix = petsc_options_prefix
+        self._set_options(petsc_options or {})
         self.history: list[float] = []
         self.snes.setMonitor(lambda s, it, norm: self.history.append(norm))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.destroy()
+        return False
+
+    def _set_options(self, options: dict) -> None:
+        """Set the options (defaults where the caller set nothing) under the prefix and
+        ``setFromOptions`` (``options_set``)."""
+        opts = dict(DEFAULT_OPTIONS)
+        if self.linear:
+            opts["snes_type"] = "ksponly"
+            opts.pop("snes_linesearch_type")
+        opts.update(options)
+        self.snes.setOptionsPrefix(self.prefix)
+        with options_set(self.prefix, opts):
+            self.snes.setFromOptions()
 
     # -- field transfer -----------------------------------------------------------
     def update_fields(self, x: PETSc.Vec) -> None:
@@ -168,27 +236,45 @@ class EnrichedProblem:
         r[: self.nb] = self.b[0].array_r[: self.nb]
         r[self.nb:] = self.b[1].array_r[: self.nw]
 
-    def add_column_load(self, L_bg, L_cut, column: int, scale: float = 1.0) -> None:
-        """A load proportional to one unknown: F += scale·U_j·Pᵀ[b_bg; b_cut], b the
-        linear forms L_bg (test: bg.V) and L_cut (test: es.W), with its Jacobian
-        column. E.g. the wellbore pressure (a fluid dof) on the meshed wellbore wall."""
-        self._assemble_r([fem.form(L_bg), fem.form(L_cut)])
+    def _column_vector(self, cl: ColumnLoad) -> PETSc.Vec:
+        """Pᵀ[b_bg; b_cut] of a column load, zero on the constrained rows."""
+        self._assemble_r([fem.form(cl.L_bg), fem.form(cl.L_cut)])
         b = self.P.createVecRight()
         self.P.multTranspose(self._r, b)
-        r0 = b.getOwnershipRange()[0]
-        b.array[self.pinned - r0] = 0.0
-        self.column_loads.append((int(column), b, float(scale)))
-        self._assemble_K(self.x)
-        self._apply_pins(self.K)
-        self.snes.setJacobian(self._J, self.K)
+        b.array[self.constraints.dofs - b.getOwnershipRange()[0]] = 0.0
+        return b
+
+    def _fixed_part(self) -> PETSc.Mat:
+        """The Jacobian terms that do not change: the load columns c_j b_j e_jᵀ, and a
+        unit diagonal on the constrained dofs so that K's pattern has every diagonal
+        they need (holding them then never reallocates K)."""
+        from scipy import sparse
+
+        n_loc, n_glob = self.P.getSizes()[1]
+        r0 = self.x.getOwnershipRange()[0]
+        d = self.constraints.dofs
+        R, C, V = [d - r0], [d], [np.ones(len(d))]
+        for j, b, scale in self._columns:
+            rows = np.nonzero(b.array_r)[0]
+            R.append(rows)
+            C.append(np.full(len(rows), j))
+            V.append(scale * b.array_r[rows])
+        csr = sparse.coo_matrix((np.concatenate(V), (np.concatenate(R), np.concatenate(C))),
+                                shape=(n_loc, n_glob)).tocsr()
+        csr.sum_duplicates()
+        csr.sort_indices()
+        M = PETSc.Mat().createAIJ(((n_loc, n_glob), (n_loc, n_glob)), comm=self.es.comm,
+                                  csr=(csr.indptr.astype(PETSc.IntType), csr.indices.astype(PETSc.IntType), csr.data))
+        M.assemble()
+        return M
 
     def _column_value(self, x: PETSc.Vec, j: int) -> float:
         lo, hi = x.getOwnershipRange()
         return self.es.comm.allreduce(float(x.array_r[j - lo]) if lo <= j < hi else 0.0, op=MPI.SUM)
 
     def _assemble_K(self, x: PETSc.Vec) -> None:
-        """K ← Σ PᵀAP over the Jacobian's parts (a constant part only once); K is the
-        one part's PᵀAP itself when there is one part and no column load."""
+        """K ← Σ PᵀAP over the Jacobian's parts (a constant part only once) + the fixed
+        part, then the constraints (K_ii = 1, row and column i zero otherwise)."""
         ta = tp = 0.0
         self.update_fields(x)
         for part in self._parts:
@@ -201,46 +287,42 @@ class EnrichedProblem:
             t1 = time.perf_counter()
             if part.K is None:
                 part.K = part.A.PtAP(part.P)
-                part.K.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)  # pins add diagonals
             else:
                 part.A.PtAP(part.P, result=part.K)
             ta, tp = ta + t1 - t0, tp + time.perf_counter() - t1
         t1 = time.perf_counter()
-        first = self._parts[0].K
-        if len(self._parts) == 1 and not self.column_loads:
-            self.K = first
-        elif self.K is None or self.K is first:  # own pattern: the union of the parts'
-            self.K = first.duplicate(copy=True)
-            for part in self._parts[1:]:
+        if self.K is None:  # own pattern: the union of the parts' and the fixed part's
+            self.K = self._fixed.duplicate(copy=True)
+            for part in self._parts:
                 self.K.axpy(1.0, part.K, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
-            self.K.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
+            self.K.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
         else:
             self.K.zeroEntries()
+            self.K.axpy(1.0, self._fixed, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
             for part in self._parts:
                 self.K.axpy(1.0, part.K, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        t2 = time.perf_counter()
+        self.K.zeroRowsColumns(self.constraints.dofs, diag=1.0)
+        self.timings["constraints"] += time.perf_counter() - t2
         self.timings["assembly"] += ta
-        self.timings["PtAP"] += tp + time.perf_counter() - t1
+        self.timings["PtAP"] += tp + t2 - t1
 
-    def _with_void_dofs(self, pinned: np.ndarray) -> np.ndarray:
-        """Add the dofs with a (numerically) zero diagonal: no stiffness at all."""
-        d = self.K.getDiagonal()
-        a = np.abs(d.array_r)
-        scale = self.es.comm.allreduce(a.max() if len(a) else 0.0, op=MPI.MAX)
-        r0 = self.K.getOwnershipRange()[0]
-        void = np.nonzero(a <= 1e-12 * scale)[0].astype(PETSc.IntType) + r0
-        if len(self.es.columns.blocks) > 2:  # fluid dofs: a zero diagonal is a closed crack, not a void
-            void = np.setdiff1d(void, self.es.columns.global_indices(2))
-        return np.union1d(pinned, void).astype(PETSc.IntType)
-
-    def _apply_pins(self, K: PETSc.Mat) -> None:
-        K.zeroRowsColumns(self.pinned, diag=1.0)
-        for j, b, scale in self.column_loads:
-            lo = b.getOwnershipRange()[0]
-            rows = np.nonzero(b.array_r)[0]
-            K.setValues((rows + lo).astype(PETSc.IntType), [j], scale * b.array_r[rows][:, None],
-                        addv=PETSc.InsertMode.ADD_VALUES)
-        if self.column_loads:
-            K.assemble()
+    def _check_stiffness(self) -> None:
+        """Every displacement unknown that is not held has stiffness: a zero diagonal
+        would be a dof the cut classification should have dropped (a singular K, which
+        MUMPS would only report as a failed factorisation)."""
+        d = np.abs(self.K.getDiagonal().array_r)
+        es = self.es
+        r0 = self.x.getOwnershipRange()[0]
+        cols = np.setdiff1d(np.concatenate([es.columns.owned("u"), es.columns.owned("enriched")]),
+                            self.constraints.dofs) - r0
+        scale = es.comm.allreduce(d.max() if len(d) else 0.0, op=MPI.MAX)
+        bad = cols[d[cols] <= 1e-12 * scale] + r0
+        n = es.comm.allreduce(len(bad), op=MPI.SUM)
+        if n:
+            raise SolveError(f"{n} displacement unknowns without stiffness (global indices "
+                             f"{bad[:5].tolist()}...): the enriched space has dofs the cut classification "
+                             "should have dropped", -3, [])
 
     # -- SNES callbacks ---------------------------------------------------------
     def _F(self, snes, x, f):
@@ -248,20 +330,19 @@ class EnrichedProblem:
         self.update_fields(x)
         self._assemble_r()
         self.P.multTranspose(self._r, f)
-        if self.rhs_extra is not None:
-            f.axpy(1.0, self.rhs_extra)
-        for j, b, scale in self.column_loads:
+        if self.source is not None:
+            f.axpy(1.0, self.source)
+        for j, b, scale in self._columns:
             f.axpy(scale * self._column_value(x, j), b)
         r0 = f.getOwnershipRange()[0]
-        fa = f.array
-        fa[self.pinned - r0] = x.array_r[self.pinned - r0] - self.pin_values
+        c = self.constraints
+        f.array[c.dofs - r0] = x.array_r[c.dofs - r0] - c.values
         self.timings["residual"] += time.perf_counter() - t0
 
     def _J(self, snes, x, J, Pm):
         if self.linear and self._K_current:
             return  # a linear problem's Jacobian does not depend on x
         self._assemble_K(x)
-        self._apply_pins(self.K)
         self._K_current = True
 
     def solve(self, x0: PETSc.Vec | None = None, linesearch: str | None = None) -> PETSc.Vec:
@@ -279,19 +360,24 @@ class EnrichedProblem:
                 ls.setType(old)
         self.history.clear()
         tm = self.timings
-        t0, inner = time.perf_counter(), tm["assembly"] + tm["PtAP"] + tm["residual"]
+        t0, inner = time.perf_counter(), tm["assembly"] + tm["PtAP"] + tm["residual"] + tm["constraints"]
+        self.counters.solves += 1
         try:
             self.snes.solve(None, self.x)
         except PETSc.Error as exc:  # e.g. a singular factorisation inside MUMPS
+            self.counters.iterations += self.snes.getIterationNumber()
+            self.counters.failures += 1
             self.x = self.x.duplicate()  # the failed solve leaves x locked read-only
             raise SolveError(f"linear solver failed inside SNES (PETSc error {exc.ierr}) after "
                              f"{self.snes.getIterationNumber()} iterations", -3, list(self.history)) from exc
         finally:
             wall = time.perf_counter() - t0
             tm["Newton"] += wall
-            tm["linear solve"] += wall - (tm["assembly"] + tm["PtAP"] + tm["residual"] - inner)
+            tm["linear solve"] += wall - (tm["assembly"] + tm["PtAP"] + tm["residual"] + tm["constraints"] - inner)
         reason = self.snes.getConvergedReason()
+        self.counters.iterations += self.snes.getIterationNumber()
         if reason <= 0:
+            self.counters.failures += 1
             raise SolveError(f"SNES did not converge (reason {reason}) after "
                              f"{self.snes.getIterationNumber()} iterations", reason, list(self.history))
         self.update_fields(self.x)
@@ -299,26 +385,7 @@ class EnrichedProblem:
 
     def destroy(self):
         parts = [o for p in self._parts for o in (p.A, p.K, p.P if p.P is not self.P else None)]
-        for o in {id(o): o for o in (self.snes, self.K, *parts, self.x, self._y, self._r, self.f, *self.b)
-                  if o is not None}.values():
+        cols = [b for _, b, _ in self._columns]
+        objs = (self.snes, self.K, self._fixed, *parts, *cols, self.x, self._y, self._r, self.f, *self.b)
+        for o in {id(o): o for o in objs if o is not None}.values():
             o.destroy()
-
-
-def dirichlet_dofs(es, nodes_by_component: list[np.ndarray]) -> np.ndarray:
-    """Global U indices of the dofs (owned background nodes) constrained in component
-    k (``nodes_by_component[k]``: local node indices): the standard dof and, where
-    the node is enriched, the enriched dofs of that component, so that u_k = 0 holds
-    along the constrained boundary also where a crack meets it (the enrichment
-    functions do not vanish there)."""
-    cols, enr_cols = es.columns.global_indices(0), es.columns.global_indices(1)
-    no = es.bg.imap.size_local
-    out = []
-    for k, n in enumerate(nodes_by_component):
-        n = n[n < no]
-        out.append(cols[2 * n + k])
-        for s in es.slots:
-            first = s.dof_first[n]
-            first = first[first >= 0]
-            for li in range(s.kind.n_functions):
-                out.append(enr_cols[first + 2 * li + k])
-    return np.concatenate(out).astype(PETSc.IntType) if out else np.empty(0, PETSc.IntType)

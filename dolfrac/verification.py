@@ -21,12 +21,13 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from dolfrac import analytic, meshing
-from dolfrac import enrichment as enr
+from dolfrac import analytic, meshing, xfem
 from dolfrac import propagation as prop
 from dolfrac.forms.elasticity import Loads, Material, cut_measures, opening
-from dolfrac.levelset import Cavity, Crack
-from dolfrac.mechanics import Constraint, ElasticModel, stress_at
+from dolfrac.models.elastic import Constraint, ElasticModel, stress_at
+from dolfrac.propagation import advance as adv
+from dolfrac.xfem import fields
+from dolfrac.xfem.geometry import Cavity, Crack
 
 E, NU = 30e9, 0.2
 LEFT, RIGHT, BOTTOM, TOP = 1, 2, 3, 4
@@ -49,7 +50,7 @@ def _reduce_points(comm, a: np.ndarray) -> np.ndarray:
 
 def _solve(md, cracks, cavities=(), loads=None, constraints=(), plane="strain"):
     model = ElasticModel(md, Material(E, NU, plane=plane), loads or Loads(), list(constraints))
-    state = model.solve(enr.Geometry(list(cracks), list(cavities)))
+    state = model.solve(xfem.Geometry(list(cracks), list(cavities)))
     return model, state
 
 
@@ -121,13 +122,13 @@ def sneddon(h: float = 0.04) -> Iterator[dict]:
     _, _, dS = cut_measures(es)
     n = ufl.FacetNormal(es.cmesh)
     x = ufl.SpatialCoordinate(es.cmesh)
-    wq = opening(es.jump(st.w), n("+"))
+    wq = opening(fields.jump(es, st.w), n("+"))
     delta = 2 * h
     win = ufl.conditional(ufl.lt(abs(x[0]), delta), 1.0, 0.0)
     comm = md.mesh.comm
-    V = comm.allreduce(fem.assemble_scalar(fem.form(wq * dS(enr.HF_FACE))), op=MPI.SUM)
-    w_win = comm.allreduce(fem.assemble_scalar(fem.form(wq * win * dS(enr.HF_FACE))), op=MPI.SUM)
-    L_win = comm.allreduce(fem.assemble_scalar(fem.form(win * dS(enr.HF_FACE))), op=MPI.SUM)
+    V = comm.allreduce(fem.assemble_scalar(fem.form(wq * dS(xfem.HF_FACE))), op=MPI.SUM)
+    w_win = comm.allreduce(fem.assemble_scalar(fem.form(wq * win * dS(xfem.HF_FACE))), op=MPI.SUM)
+    L_win = comm.allreduce(fem.assemble_scalar(fem.form(win * dS(xfem.HF_FACE))), op=MPI.SUM)
     # average of the exact profile over the same window, for a like-for-like w(0)
     xs = np.linspace(-delta, delta, 201)
     w0_ref = np.trapezoid(analytic.sneddon_opening(xs, p, a, E, NU), xs) / (2 * delta)
@@ -206,24 +207,24 @@ def kgd_setup(h, mu, Q, K_IC, C_L=0.0, band=2.0, tip="lefm"):
     meshed at 0.25 m and at ``h`` in a 1 m wide band |x| ≤ ``band``, no far field,
     rigid motion removed at the bottom corners; ``tip``: the propagation condition
     (``asymptote.TipCondition``). Returns (mesh data, HydraulicModel, geometry)."""
-    from dolfrac.asymptote import TipCondition
-    from dolfrac.hydraulic import Fluid, HydraulicModel
+    from dolfrac.models.hydraulic import Fluid, HydraulicModel
+    from dolfrac.propagation.asymptote import TipCondition
 
     md = meshing.build("plate", width=20.0, height=20.0, h=0.25,
                        refine=[{"segment": [[-band, 0.0], [band, 0.0]], "h": h, "width": 1.0}])
     model = ElasticModel(md, Material(E, NU, K_IC), Loads(),
                          [Constraint((0, 1), point=(-10.0, -10.0)), Constraint((1,), point=(10.0, -10.0))])
-    geo = enr.Geometry([Crack([[-0.5, 0.0], [0.5, 0.0]])])
+    geo = xfem.Geometry([Crack([[-0.5, 0.0], [0.5, 0.0]])])
     return md, HydraulicModel(model, Fluid(mu, Q, C_L), 0, (0.0, 0.0), tip=TipCondition(tip)), geo
 
 
 def _kgd_run(h, steps, mu, Q, K_IC, C_L=0.0, increment=0.1, tip="lefm", moving=False):
     """``moving``: from the M-vertex at l = 0.5 m, both tips one increment further
     (``hydraulic.moving_start``), not from a closed crack at t = 0."""
-    from dolfrac.hydraulic import moving_start, propagate
+    from dolfrac.models.hydraulic import moving_start, propagate
 
     md, hm, geo = kgd_setup(h, mu, Q, K_IC, C_L, tip=tip, band=max(2.0, 0.5 + (steps + 1) * increment + 0.4))
-    obstacles = prop.Obstacles(md.bounds, [], [])
+    obstacles = adv.Obstacles(md.bounds, [], [])
     fs = moving_start(hm, geo, obstacles, increment) if moving else None
     return propagate(hm, geo, obstacles, increment, steps, fs=fs, dt0=0.1 * fs.t if fs else 1.0)
 
@@ -305,7 +306,7 @@ def frictional_crack(phi: float, h: float = 0.2, L: float = 100.0, h_far: float 
     model = ElasticModel(md, Material(c["E"], c["nu"]), Loads(tractions={TOP: (0.0, -c["sigma_y"])}),
                          [Constraint((1,), boundary=BOTTOM), Constraint((0,), point=(-L / 2, -L / 2))])
     sn, tau = analytic.resolved_stresses(c["sigma_y"], c["theta"])
-    st = model.solve(enr.Geometry([Crack([-c["a"] * d, c["a"] * d], kind="NF")], []),
+    st = model.solve(xfem.Geometry([Crack([-c["a"] * d, c["a"] * d], kind="NF")], []),
                      face_terms=nf_face_terms({0: NFParameters(c["k"], c["k"], phi)}))
     return model, st, float(analytic.effective_shear(tau, sn, phi))
 
@@ -324,13 +325,13 @@ def _frictional_crack(phi: float, h: float, L: float) -> dict:
     es = st.es
     _, _, dS = cut_measures(es)
     n, x = ufl.FacetNormal(es.cmesh)("+"), ufl.SpatialCoordinate(es.cmesh)
-    jump = es.jump(st.w)
+    jump = fields.jump(es, st.w)
     s = ufl.dot(x, ufl.as_vector(FRICTIONAL_DIRECTION.tolist()))
     ref = 4.0 * tau_eff / analytic.plane_strain_modulus(Ef, nuf) * ufl.sqrt(ufl.max_value(a**2 - s**2, 0.0))
     win = ufl.conditional(ufl.lt(abs(s), 2 * h), 1.0, 0.0)
     g_t, g_n = abs(slip(jump, n)), abs(opening(jump, n))
     comm = md.mesh.comm
-    out = {k: comm.allreduce(fem.assemble_scalar(fem.form(f * dS(enr.nf_face(0)))), op=MPI.SUM)
+    out = {k: comm.allreduce(fem.assemble_scalar(fem.form(f * dS(xfem.nf_face(0)))), op=MPI.SUM)
            for k, f in (("slip", g_t), ("slip_window", g_t * win), ("window", win), ("err2", (g_t - ref) ** 2),
                         ("ref2", ref**2), ("normal", g_n))}
     ss = np.linspace(-2 * h, 2 * h, 201)

@@ -4,7 +4,7 @@ monotonicity in the tip speed and the inverse ``tip_speed``."""
 import numpy as np
 import pytest
 
-from dolfrac.asymptote import BETA_M, BETA_MT, TipCondition, tip_speed, universal_aperture
+from dolfrac.propagation.asymptote import BETA_M, BETA_MT, TipCondition, tip_speed, universal_aperture
 
 E_P = 30e9 / (1 - 0.2**2)
 K_P = np.sqrt(32 / np.pi)

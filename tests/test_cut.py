@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from dolfrac import cut
-from dolfrac.levelset import GEOM_TOL, Cavity, Crack
+from dolfrac.xfem import cut
+from dolfrac.xfem.geometry import GEOM_TOL, Cavity, Crack
 
 TRI = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
 TRI2 = np.array([[0.2, -0.1], [1.3, 0.4], [0.1, 1.1]])  # a generic (non-right) triangle

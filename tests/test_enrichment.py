@@ -13,12 +13,13 @@ from mpi4py import MPI
 from scipy import sparse
 from scipy.sparse.linalg import LinearOperator, eigsh, splu
 
-from dolfrac import analytic, cut, meshing
+from dolfrac import analytic, meshing
+from dolfrac.xfem import cut, evaluate
 from test_cut import _clip_length, _halfplane_area  # exact (tolerance-free) oracles
-from dolfrac import enrichment as enr
+from dolfrac import xfem
 from dolfrac.forms.elasticity import Loads, Material
-from dolfrac.levelset import Cavity, Crack
-from dolfrac.mechanics import Constraint, ElasticModel
+from dolfrac.models.elastic import Constraint, ElasticModel
+from dolfrac.xfem.geometry import Cavity, Crack
 
 E, NU = 30e9, 0.2
 E_PRIME = E / (1 - NU**2)
@@ -74,10 +75,10 @@ def _cut_cells_x(es):
     return cm.geometry.x[:, :2][cm.geometry.dofmaps[0][:nc]]
 
 
-def _crack_facets(es, tag=enr.HF_FACE):
+def _crack_facets(es, tag=xfem.HF_FACE):
     """Crack facets of the cut mesh: indices, vertex coordinates (n, 2, 2), cells (n, 2)."""
     cm = es.cmesh
-    f = es.cut_facet_tags.find(tag)
+    f = es.imesh.facet_tags.find(tag)
     fx = cm.geometry.x[:, :2][dmesh.entities_to_geometry(cm, 1, f)]
     f2c = cm.topology.connectivity(1, 2)
     cells = np.array([f2c.links(i) for i in f]) if len(f) else np.empty((0, 2), int)
@@ -104,7 +105,7 @@ def _assert_enriched_diagonal_not_small(st):
     """No free enriched dof of K has a diagonal below 1e-4 of the median standard one."""
     d = st.problem.K.getDiagonal().array_r
     free = np.ones(len(d), bool)
-    free[st.problem.pinned] = False
+    free[st.problem.constraints.dofs] = False
     nb = 2 * st.es.bg.imap.size_local
     assert d[nb:][free[nb:]].min() > 1e-4 * np.median(d[:nb][free[:nb]])
 
@@ -117,9 +118,9 @@ CENTRE = [[-0.71, 0.031], [0.73, 0.029]]
 @pytest.fixture(scope="module")
 def centre():
     md = _plate()
-    bg = enr.Background(md.mesh, md.facet_tags)
+    bg = xfem.Background(md.mesh, md.facet_tags)
     crack = Crack(CENTRE)
-    es = enr.EnrichedSpace(bg, enr.Geometry([crack]))
+    es = xfem.EnrichedSpace(bg, xfem.Geometry([crack]))
     return md, bg, crack, es
 
 
@@ -204,7 +205,7 @@ def test_partition_of_unity_translation(centre):
     cx = _cut_cells_x(es)
     nc = len(cx)
     cells = np.repeat(np.arange(nc), 3)
-    u, g = es.evaluate_cut(w, cells, cx.reshape(-1, 2))
+    u, g = evaluate.in_cells(es, w, cells, cx.reshape(-1, 2))
     np.testing.assert_allclose(u, np.broadcast_to(c, u.shape), rtol=1e-14)
     np.testing.assert_allclose(g, 0.0, atol=1e-12)
 
@@ -221,7 +222,7 @@ def test_linear_field_is_reproduced(centre):
     rng = np.random.default_rng(0)
     x = np.vstack([rng.uniform(-1.9, 1.9, size=(300, 2)),
                    np.column_stack([rng.uniform(-0.9, 0.9, 200), 0.03 + rng.uniform(-0.05, 0.05, 200)])])
-    u, g = es.evaluate(w, u_bg, x)
+    u, g = evaluate.at_points(es, w, u_bg, x)
     assert not np.isnan(u).any()
     np.testing.assert_allclose(u, x @ A.T + b, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(g, np.broadcast_to(A, g.shape), rtol=1e-9, atol=1e-15)
@@ -234,7 +235,7 @@ def test_shifted_enrichment_vanishes_at_nodes(centre):
     U = rng.standard_normal(es.columns.size_global)
     u_bg, w = _prolong(es, U)
     cx = _cut_cells_x(es)
-    nodes = np.unique(bg.cell_nodes[es.region].ravel())
+    nodes = np.unique(bg.cell_nodes[es.imesh.region].ravel())
     xn = bg.xn[nodes]
     cells, pts, ref = [], [], []
     for i, node in enumerate(nodes):
@@ -243,7 +244,7 @@ def test_shifted_enrichment_vanishes_at_nodes(centre):
         cells += hit.tolist()
         pts += [xn[i]] * len(hit)
         ref += [U[2 * node: 2 * node + 2]] * len(hit)
-    u, _ = es.evaluate_cut(w, np.array(cells), np.array(pts))
+    u, _ = evaluate.in_cells(es, w, np.array(cells), np.array(pts))
     np.testing.assert_allclose(u, np.array(ref), rtol=1e-12, atol=1e-12)
 
 
@@ -267,7 +268,7 @@ def test_heaviside_dofs_open_the_crack_by_2a(centre):
     n_full = 0
     sides = []
     for j in range(2):
-        u, _ = es.evaluate_cut(w, cells[:, j], x)
+        u, _ = evaluate.in_cells(es, w, cells[:, j], x)
         cx = _cut_cells_x(es)[cells[:, j]]
         sides.append((u, np.sign(crack.signed_distance(cx.mean(axis=1)))))
     (u0, s0), (u1, s1) = sides
@@ -281,20 +282,20 @@ def test_heaviside_dofs_open_the_crack_by_2a(centre):
     assert n_full > 5  # facets where the jump is exactly 2a
     # the H-only field is rigid on each side, away from the crack cells it is zero
     far = np.array([[1.5, 1.5], [-1.5, -1.5], [0.0, 1.0]])
-    u, _ = es.evaluate(w, u_bg, far)
+    u, _ = evaluate.at_points(es, w, u_bg, far)
     np.testing.assert_array_equal(u, 0.0)
 
 
-@pytest.mark.parametrize("kind,tag", [("HF", enr.HF_FACE), ("NF", enr.NF_FACE)])
+@pytest.mark.parametrize("kind,tag", [("HF", xfem.HF_FACE), ("NF", xfem.NF_FACE)])
 @pytest.mark.parametrize("pts", [CENTRE, [[-0.7, -0.2], [0.0, 0.05], [0.6, 0.4]]], ids=["straight", "kinked"])
 def test_crack_facets_tagged(kind, tag, pts):
     md = _plate(y=0.0)
-    bg = enr.Background(md.mesh, md.facet_tags)
+    bg = xfem.Background(md.mesh, md.facet_tags)
     crack = Crack(pts, kind=kind)
-    es = enr.EnrichedSpace(bg, enr.Geometry([crack]))
+    es = xfem.EnrichedSpace(bg, xfem.Geometry([crack]))
     f, fx, cells = _crack_facets(es, tag)
-    other = enr.NF_FACE if tag == enr.HF_FACE else enr.HF_FACE
-    assert len(es.cut_facet_tags.find(other)) == 0
+    other = xfem.NF_FACE if tag == xfem.HF_FACE else xfem.HF_FACE
+    assert len(es.imesh.facet_tags.find(other)) == 0
     L = np.linalg.norm(fx[:, 1] - fx[:, 0], axis=1)
     # the discrete crack passes through the nodes within cut.SNAP_TOL·h of it: it is the
     # polyline through the facet vertices, longer than the crack by at most twice the
@@ -324,7 +325,7 @@ def test_crack_facets_tagged(kind, tag, pts):
 def test_enriched_node_counts_are_deterministic(centre):
     md, bg, crack, es = centre
     counts = {k: len(v) for k, v in es.enriched_nodes().items()}
-    es2 = enr.EnrichedSpace(bg, enr.Geometry([Crack(CENTRE)]))
+    es2 = xfem.EnrichedSpace(bg, xfem.Geometry([Crack(CENTRE)]))
     assert {k: len(v) for k, v in es2.enriched_nodes().items()} == counts
     for k in counts:
         np.testing.assert_array_equal(es2.enriched_nodes()[k], es.enriched_nodes()[k])
@@ -334,7 +335,7 @@ def test_enriched_node_counts_are_deterministic(centre):
     assert abs(P1 - P2).max() == 0.0
     # a freshly generated mesh with the same parameters gives the same node counts
     md3 = _plate()
-    es3 = enr.EnrichedSpace(enr.Background(md3.mesh, md3.facet_tags), enr.Geometry([Crack(CENTRE)]))
+    es3 = xfem.EnrichedSpace(xfem.Background(md3.mesh, md3.facet_tags), xfem.Geometry([Crack(CENTRE)]))
     assert {k: len(v) for k, v in es3.enriched_nodes().items()} == counts
     assert es3.cmesh.topology.index_map(2).size_local == es.cmesh.topology.index_map(2).size_local
 
@@ -359,7 +360,7 @@ def structured_solves(tension_model):
 
     def solve(y):
         if y not in cache:
-            st = tension_model.solve(enr.Geometry([Crack([[-1.0, y], [1.0, y]])]))
+            st = tension_model.solve(xfem.Geometry([Crack([[-1.0, y], [1.0, y]])]))
             cache[y] = (st, tension_model.sifs(st))
         return cache[y]
 
@@ -478,8 +479,8 @@ def _opening(st, c, s):
     t = (c.points[1] - c.points[0]) / c.length
     n = np.array([-t[1], t[0]])
     x = c.points[0] + np.asarray(s)[:, None] * (c.points[1] - c.points[0])
-    u1, _ = st.es.evaluate(st.w, st.u_bg, x + 1e-9 * n)
-    u2, _ = st.es.evaluate(st.w, st.u_bg, x - 1e-9 * n)
+    u1, _ = evaluate.at_points(st.es, st.w, st.u_bg, x + 1e-9 * n)
+    u2, _ = evaluate.at_points(st.es, st.w, st.u_bg, x - 1e-9 * n)
     return (u1 - u2) @ n
 
 
@@ -503,7 +504,7 @@ SHORT = [[0.15, 0.06], [0.22, 0.07]]  # 0.07 m long, inside one cell of side 0.2
 @pytest.fixture(scope="module")
 def short_solve(tension_model):
     c = Crack(SHORT)
-    st = tension_model.solve(enr.Geometry([c]))
+    st = tension_model.solve(xfem.Geometry([c]))
     return c, st, tension_model.sifs(st)
 
 
@@ -541,9 +542,9 @@ def test_branch_functions_continuous_off_the_crack():
     """Only tip-A branch dofs set: u must be continuous everywhere except on the
     crack, in particular across the prolonged crack line ahead of tip B."""
     md = _plate()
-    bg = enr.Background(md.mesh, md.facet_tags)
+    bg = xfem.Background(md.mesh, md.facet_tags)
     crack = Crack([[-0.08, 0.03], [0.08, 0.03]])  # shorter than the tip enrichment radius 2·h_tip
-    es = enr.EnrichedSpace(bg, enr.Geometry([crack]))
+    es = xfem.EnrichedSpace(bg, xfem.Geometry([crack]))
     assert 2 * es.tip_h[0] > crack.length
     U = np.zeros(es.columns.size_global)
     nb = 2 * bg.imap.size_local
@@ -554,8 +555,8 @@ def test_branch_functions_continuous_off_the_crack():
     u_bg, w = _prolong(es, U)
     # just above/below the line y = 0.03 ahead of tip B (x > 0.08), inside tip A's patch
     xs = np.linspace(0.1, 0.08 + 0.8 * (2 * es.tip_h[0] - crack.length), 6)
-    up, _ = es.evaluate(w, u_bg, np.column_stack([xs, np.full_like(xs, 0.03 + 1e-9)]))
-    dn, _ = es.evaluate(w, u_bg, np.column_stack([xs, np.full_like(xs, 0.03 - 1e-9)]))
+    up, _ = evaluate.at_points(es, w, u_bg, np.column_stack([xs, np.full_like(xs, 0.03 + 1e-9)]))
+    dn, _ = evaluate.at_points(es, w, u_bg, np.column_stack([xs, np.full_like(xs, 0.03 - 1e-9)]))
     assert not np.isnan(up).any() and np.abs(up).max() > 0
     np.testing.assert_allclose(up - dn, 0.0, atol=1e-6 * np.abs(up).max())
 
@@ -574,15 +575,15 @@ def test_crack_next_to_cavity_solves():
                          [Constraint((1,), boundary=BOTTOM), Constraint((0,), point=(0.0, -15.0))])
     crack = [[1.0, 0.0], [2.0, 0.0]]
     cav = Cavity.circle((0.0, 0.0), R)
-    st = model.solve(enr.Geometry([Crack(crack)], [cav]))
+    st = model.solve(xfem.Geometry([Crack(crack)], [cav]))
     s = model.sifs(st)
-    st0 = model.solve(enr.Geometry([Crack(crack)]))
+    st0 = model.solve(xfem.Geometry([Crack(crack)]))
     s0 = model.sifs(st0)
     assert np.all(np.isfinite(st.problem.x.array_r))
     # no cut sub-cell is inside the cavity, and the solid area is the plate minus the hole
     cx = _cut_cells_x(st.es)
     assert np.all(cav.levelset(cx.mean(axis=1)) > -1e-3)
-    solid = np.abs(cut.triangle_area(cx)).sum() + st.es.cls.area[st.es.std_cells].sum()
+    solid = np.abs(cut.triangle_area(cx)).sum() + st.es.cls.area[st.es.imesh.std_cells].sum()
     assert solid == pytest.approx(300.0 - np.pi * R**2, rel=1e-5)
     # without the hole: a Griffith crack, a = 0.5 in W = 10 (the near-centre offset
     # of 1.5 m changes K by much less than the tolerance)
@@ -606,7 +607,7 @@ def test_transfer_keeps_standard_and_heaviside_dofs(centre):
     md, bg, crack, es = centre
     grown = Crack(CENTRE)
     grown.advance(-1, np.array([0.83, 0.029]))
-    es2 = enr.EnrichedSpace(bg, enr.Geometry([grown]))
+    es2 = xfem.EnrichedSpace(bg, xfem.Geometry([grown]))
     x_old = es.P.createVecRight()
     x_old.array[:] = np.random.default_rng(1).standard_normal(len(x_old.array))
     x = es2.P.createVecRight()

@@ -107,13 +107,12 @@ def test_wellbore_nodes_share_one_pressure_dof():
 
     import numpy as np
 
-    from dolfrac import enrichment as enr
-    from dolfrac import meshing
-    from dolfrac.levelset import Crack
+    from dolfrac import meshing, xfem
+    from dolfrac.xfem.geometry import Crack
 
     c = _wellbore_case("w").mesh.params
     md = meshing.build("plate_with_hole", comm=MPI.COMM_SELF, **c)
-    es = enr.EnrichedSpace(enr.Background(md.mesh, md.facet_tags), enr.Geometry([Crack([[-0.4, 0.0], [0.4, 0.0]])]),
+    es = xfem.EnrichedSpace(xfem.Background(md.mesh, md.facet_tags), xfem.Geometry([Crack([[-0.4, 0.0], [0.4, 0.0]])]),
                            pressure=True, fluid_points=[(0, np.zeros(2))], holes=md.holes)
     fl = es.fluid
     inside = np.hypot(*fl.node_x(0).T) <= 0.1 * (1 + 1e-6)
@@ -156,17 +155,17 @@ def test_local_symmetry_turns_an_overshooting_kink():
 
     import numpy as np
 
-    from dolfrac import enrichment as enr
-    from dolfrac import propagation as prop
-    from dolfrac.hydraulic import _local_symmetry
-    from dolfrac.levelset import Crack
+    from dolfrac import xfem
+    from dolfrac.models.hydraulic import _local_symmetry
+    from dolfrac.propagation import advance as adv
+    from dolfrac.xfem.geometry import Crack
 
     start, d, L = np.array([0.5, 0.0]), np.array([1.0, 0.0]), 0.2
     a = np.radians(40.0)
     tip_x = start + L * np.array([np.cos(a), np.sin(a)])
-    geo = enr.Geometry([Crack([[-0.5, 0.0], start, tip_x], tip_start=False)])
+    geo = xfem.Geometry([Crack([[-0.5, 0.0], start, tip_x], tip_start=False)])
     hm = SimpleNamespace(k=0)
-    obstacles = prop.Obstacles((-5.0, -5.0, 5.0, 5.0), [], [])
+    obstacles = adv.Obstacles((-5.0, -5.0, 5.0, 5.0), [], [])
     es = SimpleNamespace(tips=geo.tips(), tip_h=[0.05])
     kinks = {1: (a, -3e6, start, d, L)}
     rec = {"es": es, "sifs": [{"KI": 5e6, "KII": 1e6}]}
@@ -196,7 +195,7 @@ def test_moving_start_from_a_wellbore(tmp_path):
 
 
 def test_is_affine_tells_a_nonlinear_law():
-    """The Jacobian of affine terms is assembled once per geometry (``F_nonlinear``);
+    """The Jacobian of affine terms is assembled once per geometry (``F_faces``);
     ``solver.is_affine`` tells which terms are: Hooke's law yes, a user's cubic law no."""
     import ufl
     from dolfinx import fem, mesh as dmesh

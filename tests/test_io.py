@@ -17,10 +17,10 @@ from dolfinx.io import XDMFFile
 from mpi4py import MPI
 
 from dolfrac import analytic, io, meshing, plot
-from dolfrac import enrichment as enr
+from dolfrac import xfem
 from dolfrac.forms.elasticity import Loads, Material
-from dolfrac.levelset import Cavity, Crack
-from dolfrac.mechanics import Constraint, ElasticModel
+from dolfrac.xfem.geometry import Cavity, Crack
+from dolfrac.models.elastic import Constraint, ElasticModel
 
 pytestmark = pytest.mark.mpi
 
@@ -34,7 +34,7 @@ def griffith():
                        refine=[{"segment": [[-1.5, 0.0], [1.5, 0.0]], "h": 0.2, "width": 2.0}])
     model = ElasticModel(md, Material(E, NU), Loads(tractions={4: (0.0, SIGMA)}),
                          [Constraint((1,), boundary=3), Constraint((0,), point=(0.0, -15.0))])
-    return model, model.solve(enr.Geometry([Crack([[-A, 0.0], [A, 0.0]])]))
+    return model, model.solve(xfem.Geometry([Crack([[-A, 0.0], [A, 0.0]])]))
 
 
 @pytest.fixture
@@ -102,7 +102,7 @@ def test_cut_displacement_opens_across_the_crack(griffith):
     dof_x = V1.tabulate_dof_coordinates()[:, :2]
     vals = u.x.array.reshape(-1, 2)
     cells_x = cm.geometry.x[:, :2][cm.geometry.dofmaps[0]]
-    facets = es.cut_facet_tags.find(enr.HF_FACE)
+    facets = es.imesh.facet_tags.find(xfem.HF_FACE)
     f2c = cm.topology.connectivity(1, 2)
     fx = cm.geometry.x[:, :2][dmesh.entities_to_geometry(cm, 1, facets)]
     crack = es.geo.cracks[0]

@@ -5,7 +5,7 @@ segment/boundary crossings. Pure numpy: no mesh, no MPI."""
 import numpy as np
 import pytest
 
-from dolfrac.levelset import Cavity, Crack, Tip, segment_cavity_hit
+from dolfrac.xfem.geometry import Cavity, Crack, Tip, segment_cavity_hit
 
 
 def _seg_dist(x, a, b):

@@ -2,14 +2,14 @@
 crack entering the cavity (paper Section 3) and exact restarts."""
 
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import dolfrac  # noqa: F401
-from dolfrac import driver, propagation
+from dolfrac import driver
+from dolfrac.propagation import advance as adv
 from dolfrac.case import load_case, parse_case
 
 DEMOS = Path(__file__).parents[1] / "demos"
@@ -118,23 +118,23 @@ def test_restart_reproduces_steps_exactly(panel, tmp_path):
 
 
 def test_advance_cuts_at_cavity_and_boundary():
-    from dolfrac.levelset import Cavity
+    from dolfrac.xfem.geometry import Cavity
 
-    obs = propagation.Obstacles((0.0, 0.0, 3.0, 3.0), [], [Cavity.circle((2.0, 1.5), 0.2)])
-    q, ev, j = propagation.advance(np.array([1.7, 1.5]), np.array([1.0, 0.0]), 0.0, 0.2, obs, overshoot=0.01)
+    obs = adv.Obstacles((0.0, 0.0, 3.0, 3.0), [], [Cavity.circle((2.0, 1.5), 0.2)])
+    q, ev, j = adv.advance(np.array([1.7, 1.5]), np.array([1.0, 0.0]), 0.0, 0.2, obs, overshoot=0.01)
     assert ev == "penetrated" and j == 0 and q[0] == pytest.approx(1.81)
-    q, ev, _ = propagation.advance(np.array([2.9, 0.5]), np.array([1.0, 0.0]), 0.0, 0.2, obs, overshoot=0.01)
+    q, ev, _ = adv.advance(np.array([2.9, 0.5]), np.array([1.0, 0.0]), 0.0, 0.2, obs, overshoot=0.01)
     assert ev == "left-domain" and q[0] == pytest.approx(3.01)
-    q, ev, _ = propagation.advance(np.array([1.0, 0.5]), np.array([1.0, 0.0]), np.radians(90), 0.1, obs, 0.01)
+    q, ev, _ = adv.advance(np.array([1.0, 0.5]), np.array([1.0, 0.0]), np.radians(90), 0.1, obs, 0.01)
     assert ev == "active" and q == pytest.approx([1.0, 0.6])
 
 
 def test_past_cavities():
-    from dolfrac.levelset import Cavity, Tip
+    from dolfrac.xfem.geometry import Cavity, Tip
 
     cav = [Cavity.circle((1.25, -0.25), 0.5)]
     right = Tip(np.array([0.4, 0.0]), np.array([1.0, 0.0]), 0, -1)
     left = Tip(np.array([-0.4, 0.0]), np.array([-1.0, 0.0]), 0, 0)
-    assert not propagation.past_cavities(right, cav) and propagation.past_cavities(left, cav)
+    assert not adv.past_cavities(right, cav) and adv.past_cavities(left, cav)
     beyond = Tip(np.array([1.8, 0.6]), np.array([1.0, 0.0]), 0, -1)
-    assert propagation.past_cavities(beyond, cav)
+    assert adv.past_cavities(beyond, cav)

@@ -86,15 +86,15 @@ def test_pressurised_crack_sif_ignores_a_tiny_kink():
     """A pressurised crack whose polyline bends by 10⁻⁵ rad 0.1 m behind the tip has
     the K_I of the straight one: the face side of the cut cells follows the crack,
     not the tip line (slivers along the earlier segment once flipped sides: −7 %)."""
-    from dolfrac import enrichment as enr
+    from dolfrac import xfem
     from dolfrac.forms.elasticity import Loads, Material
-    from dolfrac.levelset import Crack
-    from dolfrac.mechanics import Constraint, ElasticModel
+    from dolfrac.xfem.geometry import Crack
+    from dolfrac.models.elastic import Constraint, ElasticModel
 
     md = verification.kgd_setup(0.1, 1e-5, 1e-4, 2e6)[0]
     model = ElasticModel(md, Material(verification.E, verification.NU, 2e6), Loads(face_pressure=1e6),
                          [Constraint((0, 1), point=(-10.0, -10.0)), Constraint((1,), point=(10.0, -10.0))])
-    K = [model.sifs(model.solve(enr.Geometry([Crack([[-0.6, 0.0], [0.5, 0.0], [0.6, y]])])))[1]["KI"]
+    K = [model.sifs(model.solve(xfem.Geometry([Crack([[-0.6, 0.0], [0.5, 0.0], [0.6, y]])])))[1]["KI"]
          for y in (0.0, 1e-6)]
     assert K[1] == pytest.approx(K[0], rel=1e-3)
     assert K[0] == pytest.approx(1e6 * np.sqrt(np.pi * 0.6), rel=0.015)

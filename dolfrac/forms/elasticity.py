@@ -23,6 +23,8 @@ import numpy as np
 import ufl
 from dolfinx import fem
 
+from dolfrac.xfem import fields, kinds
+
 
 @dataclass(frozen=True)
 class Material:
@@ -126,37 +128,35 @@ def residuals(es, u_bg, w, sigma_bg: Callable, sigma_cut: Callable, loads: Loads
     """Residual forms (F_bg, F_cut) of Eq. (5) on the background standard region and
     on the cut mesh. ``es``: ``EnrichedSpace``; ``u_bg``: Function on es.bg.V;
     ``w``: Function on es.W. Test functions are created here."""
-    from dolfrac import enrichment as enr
-
     bg = es.bg
     v_bg = ufl.TestFunction(bg.V)
-    dx_bg = ufl.Measure("dx", domain=bg.mesh, subdomain_data=es.std_cell_tags,
+    dx_bg = ufl.Measure("dx", domain=bg.mesh, subdomain_data=es.imesh.std_cell_tags,
                         metadata={"quadrature_degree": 2})
-    ds_bg = ufl.Measure("ds", domain=bg.mesh, subdomain_data=es.std_facet_tags,
+    ds_bg = ufl.Measure("ds", domain=bg.mesh, subdomain_data=es.imesh.std_facet_tags,
                         metadata={"quadrature_degree": 2})
-    F_bg = ufl.inner(sigma_bg(epsilon(u_bg)), epsilon(v_bg)) * dx_bg(enr.STD_REGION)
+    F_bg = ufl.inner(sigma_bg(epsilon(u_bg)), epsilon(v_bg)) * dx_bg(kinds.STD_REGION)
     ext = boundary_work(v_bg, ds_bg, lc_bg, loads, ufl.FacetNormal(bg.mesh))
     if ext is not None:
         F_bg = F_bg - ext
 
     z = ufl.TestFunction(es.W)
     dx, ds, dS = cut_measures(es)
-    F_cut = sum(ufl.inner(sigma_cut(ufl.sym(es.displacement_gradient(w, G))),
-                          ufl.sym(es.displacement_gradient(z, G))) * dx(tag, degree=deg)
-                for tag, deg, G in es.cell_integrals())
+    F_cut = sum(ufl.inner(sigma_cut(ufl.sym(fields.displacement_gradient(es, w, G))),
+                          ufl.sym(fields.displacement_gradient(es, z, G))) * dx(tag, degree=deg)
+                for tag, deg, G in fields.cell_integrals(es))
     n = ufl.FacetNormal(es.cmesh)
-    ext = boundary_work(es.facet_displacement(z, None, boundary=True), ds, lc_cut, loads, n)
+    ext = boundary_work(fields.facet_displacement(es, z, None, boundary=True), ds, lc_cut, loads, n)
     if ext is not None:
         F_cut = F_cut - ext
-    F_cut = F_cut - lc_cut.pressure * opening(es.jump(z), n("+")) * dS(enr.HF_FACE)
+    F_cut = F_cut - lc_cut.pressure * opening(fields.jump(es, z), n("+")) * dS(kinds.HF_FACE)
     return F_bg, F_cut
 
 
 def cut_measures(es):
     """dx, ds and dS (tagged) on the cut mesh; cell terms take the tag and degree of
-    ``es.cell_integrals()``."""
+    ``fields.cell_integrals(es)``."""
     cm = es.cmesh
     dx = ufl.Measure("dx", domain=cm, subdomain_data=es.cut_cell_tags)
-    ds = ufl.Measure("ds", domain=cm, subdomain_data=es.cut_facet_tags, metadata={"quadrature_degree": 4})
-    dS = ufl.Measure("dS", domain=cm, subdomain_data=es.cut_facet_tags, metadata={"quadrature_degree": 4})
+    ds = ufl.Measure("ds", domain=cm, subdomain_data=es.imesh.facet_tags, metadata={"quadrature_degree": 4})
+    dS = ufl.Measure("dS", domain=cm, subdomain_data=es.imesh.facet_tags, metadata={"quadrature_degree": 4})
     return dx, ds, dS

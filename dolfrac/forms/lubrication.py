@@ -23,8 +23,8 @@ from collections.abc import Callable
 
 import ufl
 
-from dolfrac import enrichment as enr
 from dolfrac.forms.elasticity import opening
+from dolfrac.xfem import fields, kinds
 
 
 def cubic_law(w, mu):
@@ -66,9 +66,9 @@ def fluid_terms(es, w, z, dS, dt, mu, penalty, law: Callable = cubic_law, w_res=
     overall (the hats sum to 1) and is ~β·h³·12μ/(E′Δt w³) of the physical flux where
     the crack is open."""
     n = ufl.FacetNormal(es.cmesh)
-    p, q = es.pressure(w), es.pressure(z)
-    aperture = opening(es.jump(w), n("+"))
+    p, q = fields.pressure(es, w), fields.pressure(es, z)
+    aperture = opening(fields.jump(es, w), n("+"))
     lub = (q("+") * aperture + (dt * law(hydraulic_aperture(aperture, w_res, w_eps), mu) + stab)
            * tangential_derivative(q, n("+")) * tangential_derivative(p, n("+")))
-    load = -(p("+") + penalty * ufl.max_value(-aperture, 0.0)) * opening(es.jump(z), n("+"))
-    return (lub + load) * dS(enr.HF_FACE)
+    load = -(p("+") + penalty * ufl.max_value(-aperture, 0.0)) * opening(fields.jump(es, z), n("+"))
+    return (lub + load) * dS(kinds.HF_FACE)

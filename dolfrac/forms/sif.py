@@ -22,8 +22,8 @@ import ufl
 from dolfinx import fem, mesh as dmesh
 from mpi4py import MPI
 
-from dolfrac import enrichment as enr
 from dolfrac.forms.elasticity import Material, cut_measures, epsilon, linear_elastic
+from dolfrac.xfem import fields, kinds
 
 
 @dataclass
@@ -107,7 +107,7 @@ class SIFEvaluator:
 
     def __init__(self, es, mat: Material, u_bg, w, sigma_bg, sigma_cut, face_pressure=0.0):
         """``face_pressure``: the pressure on the HF faces (Pa): a number, or, when the
-        space carries the fluid pressure, that field (``es.pressure(w)``)."""
+        space carries the fluid pressure, that field (``fields.pressure(es, w)``)."""
         self.es, self.mat = es, mat
         bg = es.bg
         self.cb, self.cc = _TipConstants.create(bg.mesh), _TipConstants.create(es.cmesh)
@@ -123,19 +123,19 @@ class SIFEvaluator:
         S = self.side
         fcut = 0
         jcut = 0
-        p_face = es.pressure(w) if es.with_pressure else None
+        p_face = fields.pressure(es, w) if es.with_pressure else None
         for sd in ("+", "-"):
             t = -(p_face(sd) if p_face is not None else self.cc.p) * n(sd)
             fcut += ufl.dot(t, face_aux_derivative(xc, self.cc, mat, S(sd))) * weight(xc, self.cc)(sd)
-            gu = ufl.grad(es.facet_displacement(w, None))(sd)
+            gu = ufl.grad(fields.facet_displacement(es, w, None))(sd)
             jcut += ufl.dot(t, gu * self.cc.e) * weight(xc, self.cc)(sd)
         self._ufl = {
             "I_bg": domain_integrand(gb, sb, xb, self.cb, mat),
             "J_bg": j_integrand(gb, sb, xb, self.cb),
         }
-        I_cut, J_cut = -fcut * dS(enr.HF_FACE), -jcut * dS(enr.HF_FACE)
-        for tag, deg, G in es.cell_integrals():
-            gc = es.displacement_gradient(w, G)
+        I_cut, J_cut = -fcut * dS(kinds.HF_FACE), -jcut * dS(kinds.HF_FACE)
+        for tag, deg, G in fields.cell_integrals(es):
+            gc = fields.displacement_gradient(es, w, G)
             sc = sigma_cut(ufl.sym(gc))
             I_cut += domain_integrand(gc, sc, xc, self.cc, mat) * dx(tag, degree=deg)
             J_cut += j_integrand(gc, sc, xc, self.cc) * dx(tag, degree=deg)
@@ -154,9 +154,9 @@ class SIFEvaluator:
         es = self.es
         # background cells of the standard region that meet the largest disk (the weight
         # vanishes outside each disk)
-        cx = es.bg.cells_x(es.std_cells)
+        cx = es.bg.cells_x(es.imesh.std_cells)
         d = np.linalg.norm(cx - tip.position, axis=2).min(axis=1)
-        cells = es.std_cells[d < max(radii)]
+        cells = es.imesh.std_cells[d < max(radii)]
         X = es.cmesh.geometry.x[:, :2]
         nc = es.cmesh.topology.index_map(2).size_local
         cent = X[es.cmesh.geometry.dofmaps[0][:nc]].mean(axis=1)

@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["kink_angle", "equivalent_sif", "CrossingDecision", "renshaw_pollard"]
+__all__ = ["kink_angle", "equivalent_sif", "fluid_driven_sif", "critical_load_factor", "CrossingDecision",
+           "renshaw_pollard"]
 
 
 def kink_angle(KI, KII):
@@ -52,6 +53,23 @@ def equivalent_sif(KI, KII, alpha=None):
     alpha = kink_angle(KI, KII) if alpha is None else np.asarray(alpha, dtype=float)
     c = np.cos(0.5 * alpha)
     return c * (KI * c**2 - 1.5 * KII * np.sin(alpha))
+
+
+def fluid_driven_sif(KI, KII):
+    """K_e of Eq. (17) for a fluid-driven tip, 0 where K_I ≤ 0: a tip whose faces
+    are pressed together (under the in-situ stress, before the fluid opens it) does
+    not grow as a hydraulic fracture."""
+    KI = np.asarray(KI, float)
+    return np.where(KI > 0, equivalent_sif(np.maximum(KI, 0.0), KII), 0.0)
+
+
+def critical_load_factor(Ke: np.ndarray, K_IC: float) -> float:
+    """Load factor λ = K_IC / max K_e that brings the critical tip of a linear
+    (load-controlled) problem to K_e = K_IC."""
+    kmax = float(np.max(Ke)) if len(Ke) else 0.0
+    if kmax <= 0.0:
+        return np.inf
+    return K_IC / kmax
 
 
 @dataclass(frozen=True)
@@ -144,95 +162,3 @@ def renshaw_pollard(sigma_H, sigma_h, beta, mu_f, c_f, T0):
         where = next(w for reserve, w in checks if reserve <= 0.0)
         reason = f"arrest: the NF slips {where} before σyy reaches T0"
     return CrossingDecision(cross=bool(margin > 0.0), margin=float(margin), reason=reason)
-
-
-# -- tip advance (the geometric part of a propagation step) -------------------------------
-
-@dataclass
-class Obstacles:
-    """What stops a tip: the domain rectangle (xmin, ymin, xmax, ymax), meshed holes
-    ((cx, cy), r) and level-set cavities (``levelset.Cavity``)."""
-
-    bounds: tuple[float, float, float, float]
-    holes: list
-    cavities: list
-
-
-def kinked_direction(direction: np.ndarray, alpha: float) -> np.ndarray:
-    """The tip direction rotated by the kink angle α (counter-clockwise positive)."""
-    c, s = np.cos(alpha), np.sin(alpha)
-    return np.array([c * direction[0] - s * direction[1], s * direction[0] + c * direction[1]])
-
-
-def _exit_parameter(p: np.ndarray, q: np.ndarray, obs: Obstacles) -> tuple[float, str, int]:
-    """First t ∈ (0, 1] where p + t(q − p) leaves the solid: (t, event, index)."""
-    best = (np.inf, "", -1)
-    d = q - p
-    x0, y0, x1, y1 = obs.bounds
-    for k, (lo, hi) in enumerate(((x0, x1), (y0, y1))):
-        for bound in (lo, hi):
-            if d[k] != 0.0:
-                t = (bound - p[k]) / d[k]
-                if 0.0 < t <= 1.0 and t < best[0]:
-                    best = (t, "left-domain", -1)
-    for i, ((cx, cy), r) in enumerate(obs.holes):
-        from dolfrac.levelset import Cavity
-
-        ts = Cavity.circle((cx, cy), r).segment_intersections(p, q)
-        if len(ts) and ts[0] < best[0]:
-            best = (float(ts[0]), "left-domain", -1)
-    for j, cav in enumerate(obs.cavities):
-        ts = cav.segment_intersections(p, q)
-        if len(ts) and ts[0] < best[0]:
-            best = (float(ts[0]), "penetrated", j)
-    return best
-
-
-def advance(p: np.ndarray, direction: np.ndarray, alpha: float, increment: float, obs: Obstacles,
-            overshoot: float) -> tuple[np.ndarray, str, int]:
-    """New tip position after a fixed ``increment`` in the kinked direction.
-
-    If the new segment leaves the solid, it is cut where it does: for a cavity the
-    crack is prolonged by ``overshoot`` (m) into it (the tip then lies inside the
-    cavity boundary; event "penetrated", cavity index), for the outer boundary or a
-    meshed hole by ``overshoot`` beyond it (event "left-domain"). Otherwise the event
-    is "active"."""
-    dnew = kinked_direction(direction, alpha)
-    q = p + increment * dnew
-    t, event, j = _exit_parameter(p, q, obs)
-    if not np.isfinite(t):
-        return q, "active", -1
-    return p + (t * increment + overshoot) * dnew, event, j
-
-
-def critical_load_factor(Ke: np.ndarray, K_IC: float) -> float:
-    """Load factor λ = K_IC / max K_e that brings the critical tip of a linear
-    (load-controlled) problem to K_e = K_IC."""
-    kmax = float(np.max(Ke)) if len(Ke) else 0.0
-    if kmax <= 0.0:
-        return np.inf
-    return K_IC / kmax
-
-
-def past_cavities(tip, cavities) -> bool:
-    """Whether the tip lies beyond every cavity along its direction of growth:
-    (x_tip − x_c)·d > the cavity's larger semi-axis (it can no longer run into one)."""
-    return all(float((tip.position - c.center) @ tip.direction) > max(c.A, c.B) for c in cavities)
-
-
-def grow(geo, tip, q: np.ndarray, event: str, cavity: int) -> None:
-    """Apply an ``advance`` to the geometry (``enrichment.Geometry``): append the new
-    tip position; a tip that penetrated a cavity or left the domain stops (it is no
-    longer singular) and records its state."""
-    crack = geo.cracks[tip.crack]
-    crack.advance(tip.end, q)
-    if event == "active":
-        return
-    e = 0 if tip.end == 0 else 1
-    crack.state[e] = event
-    if e == 0:
-        crack.tip_start = False
-    else:
-        crack.tip_end = False
-    if event == "penetrated":
-        geo.penetrated[(tip.crack, tip.end)] = cavity

@@ -1,9 +1,12 @@
-"""Global numbering of stacked ("blocked") dof layouts across MPI ranks.
+"""Global numbering of stacked ("blocked") dof layouts across MPI ranks, by block name.
 
-A layout is a list of blocks ``(IndexMap, bs)``. As in DOLFINx's blocked matrices and
-vectors, rank r owns one contiguous global range that holds its owned dofs of block 0,
-then block 1, and so on. ``BlockLayout.global_indices(b)`` maps the local dofs of block
-b (owned then ghosts, blocked by bs) to that global numbering.
+A layout is an ordered set of named blocks ``name -> (IndexMap, bs)``. As in DOLFINx's
+blocked matrices and vectors, rank r owns one contiguous global range that holds its
+owned dofs of the first block, then of the second, and so on. ``indices(name)`` maps
+the local dofs of a block (owned then ghosts, blocked by bs) to that global numbering.
+The unknowns of an enriched problem are the blocks ``"u"`` (standard displacement),
+``"enriched"`` and, with a fluid, ``"p"``; the rows of the prolongation P are ``"u"``
+(background) and ``"cut"`` (the cut-mesh fields).
 """
 
 from __future__ import annotations
@@ -13,27 +16,38 @@ from dolfinx import common, la
 
 
 class BlockLayout:
-    """Stacked layout of blocks (IndexMap, bs) on one communicator."""
+    """Stacked layout of named blocks (IndexMap, bs) on one communicator."""
 
-    def __init__(self, blocks: list[tuple[common.IndexMap, int]]):
-        self.blocks = blocks
-        comm = blocks[0][0].comm
+    def __init__(self, blocks: dict[str, tuple[common.IndexMap, int]]):
+        self.blocks = dict(blocks)
+        self.names = list(self.blocks)
+        ims = list(self.blocks.values())
+        comm = ims[0][0].comm
         self.comm = comm
-        sizes = np.array([im.size_local * bs for im, bs in blocks], dtype=np.int64)
+        sizes = np.array([im.size_local * bs for im, bs in ims], dtype=np.int64)
         all_sizes = np.array(comm.allgather(sizes))  # (nranks, nblocks)
         rank_total = all_sizes.sum(axis=1)
         rank_start = np.concatenate([[0], np.cumsum(rank_total)[:-1]])
         # offset of block b on rank r
         self._offset = rank_start[:, None] + np.concatenate(
             [np.zeros((len(all_sizes), 1), dtype=np.int64), np.cumsum(all_sizes, axis=1)[:, :-1]], axis=1)
-        self._range_start = np.array(comm.allgather([im.local_range[0] for im, _ in blocks]))
+        self._range_start = np.array(comm.allgather([im.local_range[0] for im, _ in ims]))
         self.size_local = int(sizes.sum())
         self.size_global = int(rank_total.sum())
-        self.offsets_local = np.concatenate([[0], np.cumsum(sizes)])
+        self.first = int(rank_start[comm.rank])  # the first global index this rank owns
 
-    def global_indices(self, b: int) -> np.ndarray:
-        """Global indices of all local dofs (owned + ghost, blocked) of block b."""
-        im, bs = self.blocks[b]
+    def __contains__(self, name: str) -> bool:
+        return name in self.blocks
+
+    def size(self, name: str) -> int:
+        """Number of owned dofs of block ``name`` on this rank (blocked)."""
+        im, bs = self.blocks[name]
+        return im.size_local * bs
+
+    def indices(self, name: str) -> np.ndarray:
+        """Global indices of all local dofs (owned + ghost, blocked) of block ``name``."""
+        b = self.names.index(name)
+        im, bs = self.blocks[name]
         r = self.comm.rank
         owned = self._offset[r, b] + np.arange(im.size_local * bs, dtype=np.int64)
         g = np.asarray(im.ghosts, dtype=np.int64)
@@ -41,6 +55,10 @@ class BlockLayout:
         ghost_nodes = self._offset[o, b] + (g - self._range_start[o, b]) * bs
         ghosts = (ghost_nodes[:, None] + np.arange(bs)[None, :]).ravel()
         return np.concatenate([owned, ghosts])
+
+    def owned(self, name: str) -> np.ndarray:
+        """Global indices of the owned dofs of block ``name``."""
+        return self.indices(name)[: self.size(name)]
 
 
 def node_sum(imap: common.IndexMap, cell_nodes: np.ndarray, values: np.ndarray) -> np.ndarray:

@@ -5,6 +5,8 @@ domain; its normal level set φ is the signed distance to the polyline (sign fro
 angle-weighted pseudo-normal, so it is well defined at kinks) and, at each tip, the
 tangential level set ψ = (x − x_tip)·t_tip.  A cavity is a circle or an ellipse
 (centre, semi-axes A ≥ B or A < B, orientation) with the level set χ < 0 inside.
+``Geometry`` holds all of them: the cracks, the cavities and which tips have
+entered a cavity.
 
 Everything is vectorised over points: arrays of shape (n, 2) in, (n,) out.
 """
@@ -112,6 +114,27 @@ class Crack:
     def signed_distance_gradient(self, x: np.ndarray, extend: bool | int = False):
         """φ(x) and ∇φ(x) (unit vector from the nearest point; the normal on the crack)."""
         return _polyline_signed_distance(np.asarray(x, float), self.points, extend)
+
+    def arc_length(self, x: np.ndarray) -> np.ndarray:
+        """Arc length s (m) from the first point of the points x (n, 2) on the polyline."""
+        a, b = self.segments
+        ab = b - a
+        L = np.linalg.norm(ab, axis=1)
+        t = np.einsum("nsk,sk->ns", x[:, None, :] - a[None], ab) / L**2
+        tc = np.clip(t, 0.0, 1.0)
+        d = np.linalg.norm(x[:, None, :] - (a[None] + tc[..., None] * ab[None]), axis=2)
+        k = np.argmin(d, axis=1)
+        start = np.concatenate([[0.0], np.cumsum(L)[:-1]])
+        return start[k] + tc[np.arange(len(x)), k] * L[k]
+
+    def point_at(self, s: np.ndarray) -> np.ndarray:
+        """Points (n, 2) at arc lengths s (m) from the first point."""
+        a, b = self.segments
+        L = np.linalg.norm(b - a, axis=1)
+        start = np.concatenate([[0.0], np.cumsum(L)])
+        k = np.clip(np.searchsorted(start, s, side="right") - 1, 0, len(L) - 1)
+        t = (np.asarray(s) - start[k]) / L[k]
+        return a[k] + t[:, None] * (b[k] - a[k])
 
     def advance(self, end: int, new_point: np.ndarray) -> None:
         """Append (end = −1) or prepend (end = 0) a tip position."""
@@ -233,3 +256,23 @@ def segment_cavity_hit(p: np.ndarray, q: np.ndarray, cavity: Cavity) -> np.ndarr
         return p.copy()
     t = cavity.segment_intersections(p, q)
     return None if len(t) == 0 else p + t[0] * (q - p)
+
+
+@dataclass
+class Geometry:
+    """All discontinuities: cracks (polylines) and cavities. ``penetrated`` maps a
+    (crack, end) pair to the cavity its tip has entered."""
+
+    cracks: list[Crack]
+    cavities: list[Cavity] = field(default_factory=list)
+    penetrated: dict[tuple[int, int], int] = field(default_factory=dict)
+
+    def copy(self) -> Geometry:
+        """An independent copy (cracks copied; cavities shared: they never change)."""
+        cracks = [Crack(c.points.copy(), c.tip_start, c.tip_end, c.kind, list(c.state)) for c in self.cracks]
+        return Geometry(cracks, list(self.cavities), dict(self.penetrated))
+
+    def tips(self) -> list[Tip]:
+        """The singular (enriched) tips, in a fixed order."""
+        return [t for k, c in enumerate(self.cracks) for t in c.tips(k)
+                if (k, t.end) not in self.penetrated]

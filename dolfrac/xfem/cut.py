@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from dolfrac.levelset import GEOM_TOL, Cavity, Crack
+from dolfrac.xfem.geometry import GEOM_TOL, Cavity, Crack
 
 # A vertex closer than SNAP_TOL·h to a crack line is put on it (no sliver sub-cell).
 # Snapping wider (1e-2) removed ±1 % mesh noise from the SIFs but made the sub-cell
@@ -55,8 +55,10 @@ class CellClassification:
     ``piece[k]``: cells the crack k touches (positive-length intersection with the
     closed triangle); ``tip_cell[t]``: the cell that contains tip t (−1 if none on
     this rank); ``cavity_cut[j]``: cells crossed by the boundary of cavity j;
-    ``inside``: cells entirely inside a cavity (dropped); ``area_side[k]``: (n, 2) areas of each cell on
-    the φ_k < 0 and φ_k > 0 sides (m²), exact for cells the crack touches.
+    ``inside``: cells entirely inside a cavity (dropped); ``area_side[k]``: (n, 2) solid
+    areas (outside every cavity) of each cell on the φ_k < 0 and φ_k > 0 sides (m²),
+    exact for cells the crack touches (an enrichment whose support is solid on one side
+    only would carry no stiffness).
     """
 
     piece: list[np.ndarray]
@@ -274,28 +276,6 @@ def classify(cells_x: np.ndarray, cracks: list[Crack], cavities: list[Cavity], t
     area = np.abs(triangle_area(cells_x))
     centroid = cells_x.mean(axis=1)
     diam = np.max(np.linalg.norm(cells_x - np.roll(cells_x, 1, axis=1), axis=2), axis=1)
-    piece, tip_cell, area_side = [], [], []
-    for k, crack in enumerate(cracks):
-        phi_c = crack.signed_distance(centroid)
-        cand = np.nonzero(np.abs(phi_c) <= diam)[0]
-        touched = np.zeros(n, dtype=bool)
-        a, b = crack.segments
-        tol = GEOM_TOL * diam[cand]
-        frac = segment_clip(cells_x[cand], a, b, tol)
-        touched[cand] = np.any(frac * np.linalg.norm(b - a, axis=1)[None, :] > tol[:, None], axis=1)
-        piece.append(touched)
-        sides = np.zeros((n, 2))
-        sides[np.arange(n), (phi_c > 0).astype(int)] = area
-        for c in np.nonzero(touched)[0]:
-            sub = subdivide_cell(cells_x[c], crack_lines(crack, cells_x[c]), [], [], CutOptions(0, 0.3, 0))
-            s = crack.signed_distance(sub.mean(axis=1)) > 0
-            ar = np.abs(triangle_area(sub))
-            sides[c] = [ar[~s].sum(), ar[s].sum()]
-        area_side.append(sides)
-    for tip in tips:
-        near = np.nonzero(np.linalg.norm(centroid - tip.position, axis=1) <= diam)[0]
-        inside = _cells_containing(cells_x[near], tip.position)
-        tip_cell.append(int(near[inside[0]]) if len(inside) else -1)
     cavity_cut = []
     inside = np.zeros(n, dtype=bool)
     solid = area.copy()
@@ -310,6 +290,30 @@ def classify(cells_x: np.ndarray, cracks: list[Crack], cavities: list[Cavity], t
         solid = np.minimum(solid, sol)
         cavity_cut.append(cut)
     solid[inside] = 0.0
+    piece, tip_cell, area_side = [], [], []
+    for k, crack in enumerate(cracks):
+        phi_c = crack.signed_distance(centroid)
+        cand = np.nonzero(np.abs(phi_c) <= diam)[0]
+        touched = np.zeros(n, dtype=bool)
+        a, b = crack.segments
+        tol = GEOM_TOL * diam[cand]
+        frac = segment_clip(cells_x[cand], a, b, tol)
+        touched[cand] = np.any(frac * np.linalg.norm(b - a, axis=1)[None, :] > tol[:, None], axis=1)
+        piece.append(touched)
+        sides = np.zeros((n, 2))
+        sides[np.arange(n), (phi_c > 0).astype(int)] = solid
+        for c in np.nonzero(touched & ~inside)[0]:
+            cavs = [cav for j, cav in enumerate(cavities) if cavity_cut[j][c]]
+            sub = subdivide_cell(cells_x[c], crack_lines(crack, cells_x[c]), [], cavs,
+                                 CutOptions(0, 0.3, CutOptions.cavity_levels if cavs else 0))
+            s = crack.signed_distance(sub.mean(axis=1)) > 0
+            ar = np.abs(triangle_area(sub))
+            sides[c] = [ar[~s].sum(), ar[s].sum()]
+        area_side.append(sides)
+    for tip in tips:
+        near = np.nonzero(np.linalg.norm(centroid - tip.position, axis=1) <= diam)[0]
+        inside_tip = _cells_containing(cells_x[near], tip.position)
+        tip_cell.append(int(near[inside_tip[0]]) if len(inside_tip) else -1)
     return CellClassification(piece, tip_cell, cavity_cut, inside, area_side, solid, area)
 
 

@@ -13,17 +13,20 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import basix.ufl
 import numpy as np
 import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from dolfrac import cut
-from dolfrac import enrichment as enr
 from dolfrac import solver as slv
 from dolfrac.forms import elasticity as el
 from dolfrac.forms.sif import SIFEvaluator
 from dolfrac.meshing import MeshData
+from dolfrac.xfem import cut, evaluate
+from dolfrac.xfem.background import Background
+from dolfrac.xfem.geometry import Geometry
+from dolfrac.xfem.space import EnrichedSpace
 
 
 @dataclass(frozen=True)
@@ -40,7 +43,7 @@ class Constraint:
 class State:
     """A solved state: enriched space, fields, and the problem that produced them."""
 
-    es: enr.EnrichedSpace
+    es: EnrichedSpace
     u_bg: fem.Function
     w: fem.Function
     problem: slv.EnrichedProblem
@@ -59,7 +62,7 @@ class ElasticModel:
                  cut_options: cut.CutOptions | None = None, tip_radius_factor: float = 2.0,
                  quadrature_degree: int = 8):
         self.md, self.material, self.loads = md, material, loads
-        self.bg = enr.Background(md.mesh, md.facet_tags)
+        self.bg = Background(md.mesh, md.facet_tags)
         self.constitutive = constitutive
         self.petsc_options, self.prefix = petsc_options or {}, prefix
         self.cut_options = cut_options or cut.CutOptions()
@@ -90,11 +93,18 @@ class ElasticModel:
                 out[k].append(np.asarray(nodes, dtype=np.int64))
         return [np.unique(np.concatenate(o)) if o else np.empty(0, np.int64) for o in out]
 
-    def space(self, geo: enr.Geometry) -> enr.EnrichedSpace:
-        return enr.EnrichedSpace(self.bg, geo, opts=self.cut_options, quadrature_degree=self.quadrature_degree,
+    def constrained_dofs(self, es: EnrichedSpace) -> np.ndarray:
+        """Global indices of the unknowns held at zero by the constraints: the standard
+        dof and, where the node is enriched, its enriched dofs of that component, so
+        that u_k = 0 holds along a constrained boundary also where a crack meets it
+        (the enrichment functions do not vanish there)."""
+        return np.union1d(*(es.node_dofs(n, (k,)) for k, n in enumerate(self.constrained_nodes)))
+
+    def space(self, geo: Geometry) -> EnrichedSpace:
+        return EnrichedSpace(self.bg, geo, opts=self.cut_options, quadrature_degree=self.quadrature_degree,
                                  tip_radius_factor=self.tip_radius_factor)
 
-    def fields(self, es: enr.EnrichedSpace):
+    def fields(self, es: EnrichedSpace):
         """The unknown fields and the residuals of Eq. (5) on ``es``:
         (u_bg, w, sigma_cut, F_bg, F_cut), the cut-mesh law and loads as Constants."""
         cm, mat = es.cmesh, self.material
@@ -104,7 +114,7 @@ class ElasticModel:
         F_bg, F_cut = el.residuals(es, u_bg, w, self.sigma_bg, sigma_cut, self.loads, self.lc_bg, lc_cut)
         return u_bg, w, sigma_cut, F_bg, F_cut
 
-    def solve(self, geo: enr.Geometry, face_terms: Callable | None = None) -> State:
+    def solve(self, geo: Geometry, face_terms: Callable | None = None) -> State:
         """Build the enriched system on ``geo`` and solve it (SolveError on failure).
         ``face_terms(es, w, z, dS)``: nonlinear crack-face terms (test z), e.g. the
         frictional contact of natural fractures (``forms.contact.nf_face_terms``):
@@ -115,20 +125,20 @@ class ElasticModel:
         t["cut+space+P"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         u_bg, w, sigma_cut, F_bg, F_cut = self.fields(es)
-        pinned = slv.dirichlet_dofs(es, self.constrained_nodes)
+        pinned = self.constrained_dofs(es)
         F_faces = None
         if face_terms is not None:
             F_cut, F_faces = self.with_face_terms(F_bg, u_bg, F_cut, w,
                                                   face_terms(es, w, ufl.TestFunction(es.W), el.cut_measures(es)[2]))
-        problem = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, pinned, prefix=self.prefix,
-                                      options=self.petsc_options, linear=face_terms is None,
-                                      F_nonlinear=F_faces)
+        problem = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, petsc_options_prefix=self.prefix, F_faces=F_faces,
+                                      constraints=slv.Constraints(pinned), petsc_options=self.petsc_options,
+                                      linear=face_terms is None)
         t["forms+assembly"] = time.perf_counter() - t0
         problem.solve()
         return State(es, u_bg, w, problem, self.sigma_bg, sigma_cut, t)
 
     def with_face_terms(self, F_bg, u_bg, F_cut, w, F_faces):
-        """(F_cut, F_nonlinear) for ``EnrichedProblem``: the nonlinear face terms kept
+        """(F_cut, F_faces) for ``EnrichedProblem``: the nonlinear face terms kept
         apart when the elastic law is affine (checked once per model: the law is the
         same on every geometry), so that its Jacobian is assembled once; else merged."""
         if self._affine is None:
@@ -162,7 +172,7 @@ class ElasticModel:
                         "spread": float(np.abs(KI - KI[-1]).max() / ref), "radii": rows})
         return out
 
-    def _clearance(self, geo: enr.Geometry, tip) -> float:
+    def _clearance(self, geo: Geometry, tip) -> float:
         p = tip.position
         d = [geo.cracks[tip.crack].length]
         for cav in geo.cavities:
@@ -177,24 +187,61 @@ class ElasticModel:
         return float(min(d))
 
 
+def law_stress(law: Callable, msh, cells: np.ndarray, grad: np.ndarray) -> np.ndarray:
+    """Stress (n, 2, 2) (Pa) of the constitutive law ``law`` (a UFL function of ε whose
+    parameters are Constants on ``msh``) for displacement gradients ``grad`` (n, 2, 2),
+    ∂u_k/∂x_d, one per cell of ``cells``: the law is compiled (FFCx) and evaluated at a
+    one-point quadrature function holding the gradients, so any law the model solves
+    with is the law its stresses are written with. Collective (the law is JIT-compiled
+    on every rank), also on a rank with no cells."""
+    pt = np.array([[1.0 / 3.0, 1.0 / 3.0]])
+    Q = fem.functionspace(msh, basix.ufl.quadrature_element("triangle", (2, 2), points=pt, weights=np.array([0.5])))
+    g = fem.Function(Q)
+    g.x.array.reshape(-1, 4)[Q.dofmap.list[cells, 0]] = grad.reshape(-1, 4)
+    expr = fem.Expression(law(ufl.sym(g)), pt)
+    if len(cells) == 0:
+        return np.empty((0, 2, 2))
+    return expr.eval(msh, np.asarray(cells, dtype=np.int32)).reshape(-1, 2, 2)
+
+
+def p1_gradients(x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Gradients (n, 2, 2), ∂u_k/∂x_d, of the P1 fields u (n, 3, 2) on triangles x (n, 3, 2)."""
+    T = np.stack([x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]], axis=2)
+    dlam = np.linalg.solve(np.transpose(T, (0, 2, 1)), np.array([[-1.0, 1.0, 0.0], [-1.0, 0.0, 1.0]])[None])
+    return np.einsum("ndj,njk->nkd", dlam, u)
+
+
+def std_stresses(model: ElasticModel, state: State):
+    """Vertices (n, 3, 2) (m), vertex displacements (n, 3, 2) (m) and stresses (n, 2, 2)
+    (Pa) of the owned standard-region background cells."""
+    es = state.es
+    bg, cells = es.bg, es.imesh.std_cells
+    x = bg.cells_x(cells)
+    u = state.u_bg.x.array.reshape(-1, 2)[bg.cell_nodes[cells]]
+    return x, u, law_stress(model.sigma_bg, bg.mesh, cells, p1_gradients(x, u))
+
+
+def cut_stresses(state: State) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centroids (nc, 2) (m), stresses (nc, 2, 2) (Pa) and areas (nc,) (m²) of the owned
+    sub-cells (the field of Eq. (7) is evaluated exactly at each centroid)."""
+    es = state.es
+    cm = es.cmesh
+    nc = cm.topology.index_map(2).size_local
+    vx = cm.geometry.x[:, :2][cm.geometry.dofmaps[0][:nc]]
+    cent = vx.mean(axis=1)
+    _, g = evaluate.in_cells(es, state.w, np.arange(nc), cent)
+    return cent, law_stress(state.sigma_cut, cm, np.arange(nc, dtype=np.int32), g), np.abs(cut.triangle_area(vx))
+
+
 def cell_stresses(model: ElasticModel, state: State):
     """Sample points (n, 2), stresses (n, 2, 2) (Pa) and cell sizes √(2·area) (m):
     one sample per standard-region background cell (its centroid), per cut sub-cell
     with enrichment, and per cavity-cut cell without enrichment (its field is linear
     over the whole parent: one sample at the centroid of its solid part)."""
     es = state.es
-    bg = es.bg
-    cx = bg.cells_x(es.std_cells)
-    uv = state.u_bg.x.array.reshape(-1, 2)[bg.cell_nodes[es.std_cells]]
-    T = np.stack([cx[:, 1] - cx[:, 0], cx[:, 2] - cx[:, 0]], axis=2)
-    dlam = np.linalg.solve(np.transpose(T, (0, 2, 1)), np.array([[-1.0, 1.0, 0.0], [-1.0, 0.0, 1.0]])[None])
-    g_std = np.einsum("ndj,njk->nkd", dlam, uv)
-    cm = es.cmesh
-    nc = cm.topology.index_map(2).size_local
-    vx = cm.geometry.x[:, :2][cm.geometry.dofmaps[0][:nc]]
-    area = np.abs(cut.triangle_area(vx))
-    cent = vx.mean(axis=1)
-    _, g_cut = es.evaluate_cut(state.w, np.arange(nc), cent)
+    cx, _, s_std = std_stresses(model, state)
+    cent, s_cut, area = cut_stresses(state)
+    nc = len(cent)
     plain = (es.cell_instance < 0).all(axis=1) if es.cell_instance.size else np.ones(nc, bool)
     par = es.parent
     size_parent = np.sqrt(2 * es.cls.area[par])
@@ -202,12 +249,11 @@ def cell_stresses(model: ElasticModel, state: State):
     wsum = np.bincount(inv, area[plain])
     pc = np.stack([np.bincount(inv, area[plain] * cent[plain, k]) for k in range(2)], axis=1) / wsum[:, None]
     first = np.unique(inv, return_index=True)[1]
-    g_plain = g_cut[plain][first]
     x = np.vstack([cx.mean(axis=1), pc, cent[~plain]])
-    g = np.vstack([g_std, g_plain, g_cut[~plain]])
+    sig = np.vstack([s_std, s_cut[plain][first], s_cut[~plain]])
     size = np.concatenate([np.sqrt(2 * np.abs(cut.triangle_area(cx))), size_parent[plain][first],
                            size_parent[~plain]])
-    return x, hooke(model.material, g), size
+    return x, sig, size
 
 
 def stress_at(model: ElasticModel, state: State, x: np.ndarray, samples=None) -> np.ndarray:
@@ -240,14 +286,3 @@ def stress_at(model: ElasticModel, state: State, x: np.ndarray, samples=None) ->
         coef, *_ = np.linalg.lstsq(A, sig[idx].reshape(len(idx), 4), rcond=None)
         out[i] = coef[0].reshape(2, 2)
     return out
-
-
-def hooke(mat: el.Material, grad: np.ndarray) -> np.ndarray:
-    """σ = λ tr ε I + 2μ ε for displacement gradients (..., 2, 2) (numpy)."""
-    mu = mat.E / (2 * (1 + mat.nu))
-    lm = mat.E * mat.nu / ((1 + mat.nu) * (1 - 2 * mat.nu))
-    if mat.plane == "stress":
-        lm = 2 * lm * mu / (lm + 2 * mu)
-    eps = 0.5 * (grad + np.swapaxes(grad, -1, -2))
-    tr = np.trace(eps, axis1=-2, axis2=-1)
-    return lm * tr[..., None, None] * np.eye(2) + 2 * mu * eps

@@ -29,18 +29,19 @@ import basix
 import numpy as np
 import ufl
 from dolfinx import fem
-from mpi4py import MPI
 from petsc4py import PETSc
 
 from dolfrac import analytic
-from dolfrac import enrichment as enr
-from dolfrac import propagation as prop
 from dolfrac import solver as slv
-from dolfrac.asymptote import TipCondition, tip_speed, universal_aperture
-from dolfrac.fluid import arc_length, carter_leakoff, point_at
 from dolfrac.forms import elasticity as el
 from dolfrac.forms.lubrication import cubic_law, fluid_terms
-from dolfrac.mechanics import ElasticModel, State
+from dolfrac.models.elastic import ElasticModel, State
+from dolfrac.propagation import advance as adv
+from dolfrac.propagation.asymptote import TipCondition, tip_speed, universal_aperture
+from dolfrac.propagation.criteria import fluid_driven_sif, kink_angle
+from dolfrac.xfem import evaluate, fields
+from dolfrac.xfem.geometry import Geometry
+from dolfrac.xfem.space import EnrichedSpace
 
 
 ACCEPT = 0.01  # |ratio − 1| accepted when the search cannot get within dt_tol (the bracket
@@ -51,12 +52,13 @@ SUPERCRITICAL = 1e-3  # after the first step, K_e > K_IC at Δt ≤ this × the 
 # that is not symmetric grows at once)
 
 
-def fluid_driven_sif(KI, KII):
-    """K_e of Eq. (17) for a fluid-driven tip, 0 where K_I ≤ 0: a tip whose faces
-    are pressed together (under the in-situ stress, before the fluid opens it) does
-    not grow as a hydraulic fracture."""
-    KI = np.asarray(KI, float)
-    return np.where(KI > 0, prop.equivalent_sif(np.maximum(KI, 0.0), KII), 0.0)
+def carter_leakoff(C_L: float, t0: np.ndarray, t_n: float, t_np1: float) -> np.ndarray:
+    """Leaked volume per unit crack length over [t_n, t_{n+1}] (m) of Eq. (4),
+    g_L = 2C_L/√(t − t0), integrated exactly: 4C_L(√(t_{n+1} − t0) − √(t_n − t0)),
+    with t − t0 clipped at 0 before the fluid arrives."""
+    a = np.sqrt(np.maximum(t_np1 - t0, 0.0))
+    b = np.sqrt(np.maximum(t_n - t0, 0.0))
+    return 4.0 * C_L * (a - b)
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,20 @@ class Fluid:
 
 
 @dataclass
+class Coupled:
+    """The coupled problem on one space: the SNES problem and its solved ``State``, and
+    what the time control changes between trials: Δt, the residual aperture w_r of the
+    flow law (``_first_solve``) and the source vector (old storage, leak-off,
+    injection: ``_sources``)."""
+
+    problem: slv.EnrichedProblem
+    state: State
+    dt: fem.Constant
+    w_res: fem.Constant
+    source: PETSc.Vec
+
+
+@dataclass
 class FluidState:
     """What carries over between steps: time, volumes, the old aperture samples
     (σ_q, w_q·weight_q, weight_q) and the front history (t, σ_front) of each crack end."""
@@ -89,7 +105,7 @@ class FluidState:
     fronts: dict = field(default_factory=dict)  # end (0/1) -> list[(t, σ)]
 
     @classmethod
-    def holding(cls, hm: HydraulicModel, geo: enr.Geometry, t: float, aperture) -> FluidState:
+    def holding(cls, hm: HydraulicModel, geo: Geometry, t: float, aperture) -> FluidState:
         """A fracture that already holds fluid at time t (s), with the aperture
         ``aperture(σ)`` (m) along the HF (σ from the injection point; none inside a
         meshed hole), all of it injected, none leaked: the initial state of a run
@@ -100,7 +116,8 @@ class FluidState:
         a, b = edges[:-1, None], edges[1:, None]
         sq = (0.5 * (a + b) + 0.5 * (b - a) * pts).ravel()
         wq = (0.5 * (b - a) * wts).ravel()
-        x = point_at(geo.cracks[hm.k], sq + arc_length(geo.cracks[hm.k], hm.injection[None])[0])
+        crack = geo.cracks[hm.k]
+        x = crack.point_at(sq + crack.arc_length(hm.injection[None])[0])
         inside = np.zeros(len(sq), bool)
         for c, r in hm.el.md.holes:
             inside |= np.hypot(*(x - np.asarray(c)).T) < r
@@ -160,17 +177,17 @@ class HydraulicModel:
         self.gauss = basix.make_quadrature(basix.CellType.interval, 4)
 
     # -- one geometry -------------------------------------------------------------
-    def space(self, geo: enr.Geometry) -> enr.EnrichedSpace:
+    def space(self, geo: Geometry) -> EnrichedSpace:
         m = self.el
-        return enr.EnrichedSpace(m.bg, geo, opts=m.cut_options, quadrature_degree=m.quadrature_degree,
+        return EnrichedSpace(m.bg, geo, opts=m.cut_options, quadrature_degree=m.quadrature_degree,
                                  tip_radius_factor=m.tip_radius_factor, pressure=True,
                                  fluid_points=[(self.k, self.injection)], pressure_scale=m.material.E_prime,
                                  holes=m.md.holes)
 
-    def problem(self, es: enr.EnrichedSpace, frozen_pressure: bool = False):
-        """The coupled problem on ``es`` (Δt a Constant): (problem, dt constant, state).
-        ``frozen_pressure``: the fluid dofs are pinned (at ``pin_values``): elasticity
-        under a given pressure, the lubrication rows dropped."""
+    def problem(self, es: EnrichedSpace, frozen_pressure: bool = False) -> Coupled:
+        """The coupled problem on ``es`` (Δt a Constant). ``frozen_pressure``: the fluid
+        dofs are held (at ``constraints.values``): elasticity under a given pressure,
+        the lubrication rows dropped."""
         m = self.el
         cm = es.cmesh
         u_bg, w, sigma_cut, F_bg, F_cut = m.fields(es)
@@ -180,52 +197,51 @@ class HydraulicModel:
         F_fluid = fluid_terms(es, w, ufl.TestFunction(es.W), dS, dt, fem.Constant(cm, self.fluid.mu),
                               fem.Constant(cm, self.penalty), self.law, w_res,
                               stab=fem.Constant(cm, self.stabilization * m.bg.hmin**3 / m.material.E_prime))
-        pins = slv.dirichlet_dofs(es, m.constrained_nodes)
+        held = m.constrained_dofs(es)
         if frozen_pressure:
-            im, bs = es.columns.blocks[2]
-            pins = np.union1d(pins, es.columns.global_indices(2)[: im.size_local * bs]).astype(PETSc.IntType)
+            held = np.union1d(held, es.columns.owned("p"))
         F_cut, F_fluid = m.with_face_terms(F_bg, u_bg, F_cut, w, F_fluid)
-        pb = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, pins, F_nonlinear=F_fluid,
-                                 prefix=m.prefix + "hf_", options={**self.options, **m.petsc_options})
-        pb.rhs_extra = pb.x.duplicate()
-        pb.w_res = w_res  # the residual aperture of this problem's flow law (``_first_solve``)
-        self._wellbore_wall(es, pb)
-        return pb, dt, State(es, u_bg, w, pb, m.sigma_bg, sigma_cut)
+        source = es.P.createVecRight()
+        pb = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, petsc_options_prefix=m.prefix + "hf_", F_faces=F_fluid,
+                                 source=source, column_loads=self._wellbore_wall(es),
+                                 constraints=slv.Constraints(held), petsc_options={**self.options, **m.petsc_options})
+        return Coupled(pb, State(es, u_bg, w, pb, m.sigma_bg, sigma_cut), dt, w_res, source)
 
-    def _wellbore_wall(self, es, pb) -> None:
+    def _wellbore_wall(self, es) -> tuple[slv.ColumnLoad, ...]:
         """A meshed wellbore the HF runs through: its wall carries the wellbore
         pressure p_w (the lumped fluid dof at the injection point, see
         ``fluid.FluidNetwork``): F += p_w ∫_wall n·δu ds (traction −p_w n)."""
         wall = self.el.md.boundary_ids.get("wellbore")
         holes = self.el.md.holes
         if wall is None or not any(np.hypot(*(self.injection - np.asarray(c))) < r for c, r in holes):
-            return
+            return ()
         bg = es.bg
         j = es.comm.bcast(self._injection_column(es) if es.comm.rank == 0 else 0)
-        ds_bg = ufl.Measure("ds", domain=bg.mesh, subdomain_data=es.std_facet_tags, metadata={"quadrature_degree": 2})
+        ds_bg = ufl.Measure("ds", domain=bg.mesh, subdomain_data=es.imesh.std_facet_tags,
+                            metadata={"quadrature_degree": 2})
         _, ds, _ = el.cut_measures(es)
         L_bg = ufl.dot(ufl.FacetNormal(bg.mesh), ufl.TestFunction(bg.V)) * ds_bg(wall)
-        L_cut = ufl.dot(ufl.FacetNormal(es.cmesh), es.facet_displacement(ufl.TestFunction(es.W), None,
-                                                                           boundary=True)) * ds(wall)
-        pb.add_column_load(L_bg, L_cut, j, es.pressure_scale)
+        L_cut = ufl.dot(ufl.FacetNormal(es.cmesh), fields.facet_displacement(es, ufl.TestFunction(es.W), None,
+                                                                             boundary=True)) * ds(wall)
+        return (slv.ColumnLoad(j, L_bg, L_cut, es.pressure_scale),)
 
-    def sigma(self, geo: enr.Geometry, x: np.ndarray) -> np.ndarray:
+    def sigma(self, geo: Geometry, x: np.ndarray) -> np.ndarray:
         """Arc length σ (m) of points x on the HF from the injection point."""
         c = geo.cracks[self.k]
-        return arc_length(c, x) - arc_length(c, self.injection[None])[0]
+        return c.arc_length(x) - c.arc_length(self.injection[None])[0]
 
-    def fronts(self, geo: enr.Geometry) -> dict:
+    def fronts(self, geo: Geometry) -> dict:
         """σ of the two ends of the HF polyline."""
         c = geo.cracks[self.k]
         return {0: float(self.sigma(geo, c.points[:1])[0]), 1: float(self.sigma(geo, c.points[-1:])[0])}
 
-    def _injection_column(self, es: enr.EnrichedSpace) -> int:
+    def _injection_column(self, es: EnrichedSpace) -> int:
         """Global column of the fluid dof at the injection point (rank 0 owns it)."""
         fl = es.fluid
         inj = int(np.argmin(np.abs(self.sigma(es.geo, fl.node_x(self.k)))))
-        return int(es.columns.global_indices(2)[fl.dof[self.k][inj]])
+        return int(es.columns.indices("p")[fl.dof[self.k][inj]])
 
-    def _sources(self, pb, es, fs: FluidState, dt: float) -> float:
+    def _sources(self, cp: Coupled, es, fs: FluidState, dt: float) -> float:
         """rhs_extra ← S·(−∫ q w_n + ∫ q ΔL − q(0) Q Δt) on the fluid dofs; returns the
         leaked volume of the trial step."""
         fl = es.fluid
@@ -254,23 +270,22 @@ class HydraulicModel:
         inj = int(np.argmin(np.abs(sig_nodes)))
         vals[inj] -= self.fluid.Q_inj * dt
         vals *= es.pressure_scale  # the fluid rows are scaled with the pressure (es.pressure)
-        v = pb.rhs_extra
+        v = cp.source
         v.zeroEntries()
         if es.comm.rank == 0:
             dofs, vals = fl.to_dofs(k, vals)
-            v.setValues(es.columns.global_indices(2)[dofs].astype(PETSc.IntType), vals)
+            v.setValues(es.columns.indices("p")[dofs].astype(PETSc.IntType), vals)
         v.assemble()
         return leaked
 
-    def opening_samples(self, es: enr.EnrichedSpace, w: fem.Function) -> tuple[np.ndarray, ...]:
+    def opening_samples(self, es: EnrichedSpace, w: fem.Function) -> tuple[np.ndarray, ...]:
         """(σ_q, w_q·weight_q, weight_q) at the Gauss points of every HF facet of crack
         k on this rank, gathered to all ranks; Σ w_q·weight_q = fracture volume (m²)."""
         cm = es.cmesh
         crack = es.geo.cracks[self.k]
-        f = es.crack_facets[self.k]
+        f = es.imesh.crack_facets[self.k]
         pts, wts = self.gauss
         if len(f):
-            f2v = cm.topology.connectivity(1, 0).array.reshape(-1, 2)[f]
             f2c = cm.topology.connectivity(1, 2)
             cells = np.stack([f2c.array[f2c.offsets[f]], f2c.array[f2c.offsets[f] + 1]], axis=1)
             X = cm.geometry.x[:, :2]
@@ -287,7 +302,7 @@ class HydraulicModel:
                 cen = vx[c].mean(axis=1)
                 x = xq.reshape(-1, 2)
                 xin = x + 1e-9 * (cen - x)
-                u, _ = es.evaluate_cut(w, c, xin)
+                u, _ = evaluate.in_cells(es, w, c, xin)
                 side = crack.signed_distance(cen) > 0
                 us.append((u, side))
             (u0, s0), (u1, _) = us
@@ -309,11 +324,11 @@ class HydraulicModel:
         order = np.argsort(s)
         return np.interp(sigma, s[order], (wq / weights)[order], left=outside, right=outside)
 
-    def injection_pressure(self, es: enr.EnrichedSpace, x: PETSc.Vec) -> float:
+    def injection_pressure(self, es: EnrichedSpace, x: PETSc.Vec) -> float:
         val = es.pressure_scale * float(x.getValue(self._injection_column(es))) if es.comm.rank == 0 else 0.0
         return es.comm.bcast(val, root=0)
 
-    def tip_ratios(self, es: enr.EnrichedSpace, state: State, sifs: list[dict], dt: float,
+    def tip_ratios(self, es: EnrichedSpace, state: State, sifs: list[dict], dt: float,
                    advance: dict) -> tuple[np.ndarray, np.ndarray]:
         """The propagation ratio of every tip of ``es`` (1: critical, see
         ``asymptote.TipCondition``) and, for the universal condition, the tip speed
@@ -364,15 +379,16 @@ class HydraulicModel:
         es.transfer(old, x_old, pb.x)
         if es.comm.rank == 0:
             fo, fn = old.fluid, es.fluid
-            p_old = x_old.getValues(old.columns.global_indices(2)[fo.dof[self.k]].astype(PETSc.IntType))
+            p_old = x_old.getValues(old.columns.indices("p")[fo.dof[self.k]].astype(PETSc.IntType))
             p = np.interp(self.sigma(es.geo, fn.node_x(self.k)), sigma_old, p_old)
-            pb.x.setValues(es.columns.global_indices(2)[fn.dof[self.k]].astype(PETSc.IntType), p)
+            pb.x.setValues(es.columns.indices("p")[fn.dof[self.k]].astype(PETSc.IntType), p)
         pb.x.assemble()
 
-    def _first_solve(self, es, pb, previous) -> None:
+    def _first_solve(self, es, cp: Coupled, previous) -> None:
         """The first Newton solve on a space (Δt set): from the previous step's
         solution carried over (``_carry``), else, or if that fails, from a closed crack
         by a homotopy in the residual aperture, from 10⁻³ h_min down to its value."""
+        pb = cp.problem
         if previous is not None:
             self._carry(es, pb, previous)
             try:
@@ -383,23 +399,24 @@ class HydraulicModel:
         pb.x.zeroEntries()
         try:
             for w_r in np.geomspace(1e-3 * self.el.bg.hmin, self.residual_aperture, 4)[:-1]:
-                pb.w_res.value = w_r
+                cp.w_res.value = w_r
                 pb.solve()
         finally:
-            pb.w_res.value = self.residual_aperture
+            cp.w_res.value = self.residual_aperture
         _solve_globalised(pb)
 
-    def _mass_balance_dt(self, es, pb, fs: FluidState, previous) -> float:
+    def _mass_balance_dt(self, es, cp: Coupled, fs: FluidState, previous) -> float:
         """Δt of the mass-balance control: the time to inject what the new geometry
         holds at the previous step's pressure, Δt = (V(p_n) − V_n + ΔL(Δt))/Q_inj
         (fixed point in the leak-off), V(p_n) from elasticity with the pressure frozen
         at p_n carried over (``_carry``)."""
-        fro, _, state = self.problem(es, frozen_pressure=True)
+        frozen = self.problem(es, frozen_pressure=True)
+        fro, state = frozen.problem, frozen.state
         try:
             self._carry(es, fro, previous)
             r0 = fro.x.getOwnershipRange()[0]
-            fluid = np.isin(fro.pinned, es.columns.global_indices(2))
-            fro.pin_values = np.where(fluid, fro.x.array_r[fro.pinned - r0], 0.0)
+            c = fro.constraints
+            c.values = np.where(np.isin(c.dofs, es.columns.indices("p")), fro.x.array_r[c.dofs - r0], 0.0)
             fro.solve()
             V = float(self.opening_samples(es, state.w)[1].sum())
         finally:
@@ -410,17 +427,18 @@ class HydraulicModel:
                                  f"pressure, not more than the {V_old:.4g} m² already stored", 0, [])
         dt = (V - V_old) / Q
         for _ in range(3):
-            dt = (V - V_old + self._sources(pb, es, fs, dt)) / Q
+            dt = (V - V_old + self._sources(cp, es, fs, dt)) / Q
         return dt
 
-    def step(self, geo: enr.Geometry, fs: FluidState, dt_guess: float, active: list[bool],
+    def step(self, geo: Geometry, fs: FluidState, dt_guess: float, active: list[bool],
              previous: tuple | None = None) -> dict:
         """Solve the step at the critical Δt. Returns a record with the state, its SIFs,
         the tip ratios, Δt, the Newton counts and the volumes; ``fs`` is not modified.
         ``previous``: (space, solution, σ of its fluid nodes) of the previous step, the
         first initial guess."""
         es = self.space(geo)
-        pb, dtc, state = self.problem(es)
+        cp = self.problem(es)
+        pb, dtc, state = cp.problem, cp.dt, cp.state
         trials = []
         # how far each crack end moved since the last solved step (the tip speed is advance/Δt)
         advance = {e: abs(f) - abs(fs.fronts[e][-1][1]) for e, f in self.fronts(geo).items()}
@@ -433,12 +451,12 @@ class HydraulicModel:
             continue in Δt: solve at the geometric midpoint between that trial and Δt
             first (a genuine trial too), then retry, up to ``depth`` 4."""
             dtc.value = dt
-            leaked = self._sources(pb, es, fs, dt)
+            leaked = self._sources(cp, es, fs, dt)
             good = sorted(trials, key=lambda t: abs(np.log(t["dt"] / dt)))
             near = good[0] if good else None
             try:
                 if near is None:
-                    self._first_solve(es, pb, previous)
+                    self._first_solve(es, cp, previous)
                 else:
                     if len(good) > 1 and good[1]["dt"] != near["dt"]:  # secant predictor in Δt
                         a, b = near, good[1]
@@ -482,7 +500,7 @@ class HydraulicModel:
         t0 = time.perf_counter()
         if self.control == "mass-balance" and previous is not None:
             # fixed increment, Δt from the global mass balance, K_IC unused
-            solve_at(self._mass_balance_dt(es, pb, fs, previous))
+            solve_at(self._mass_balance_dt(es, cp, fs, previous))
             return self._record(es, pb, state, trials[-1], trials, failures, False, advance, t0)
         # 1. a first converged trial: the guess, cut by 4 until Newton converges
         dt, f = dt_guess, ratio(dt_guess)
@@ -600,7 +618,7 @@ def _solve_globalised(pb: slv.EnrichedProblem) -> None:
 LOCAL_SYMMETRY = 0.1  # |K_II|/K_I after a kink above which a K_II of flipped sign is corrected
 
 
-def _local_symmetry(hm: HydraulicModel, geo: enr.Geometry, rec: dict, kinks: dict, obstacles) -> bool:
+def _local_symmetry(hm: HydraulicModel, geo: Geometry, rec: dict, kinks: dict, obstacles) -> bool:
     """The principle of local symmetry over a finite increment: a tip whose K_II
     changed sign after its last kink α (and is still above ``LOCAL_SYMMETRY`` K_I)
     overshot the curving path. K_II varies about linearly with the kink angle, from
@@ -618,14 +636,14 @@ def _local_symmetry(hm: HydraulicModel, geo: enr.Geometry, rec: dict, kinks: dic
         if s["KII"] * KII_prev >= 0 or abs(s["KII"]) <= LOCAL_SYMMETRY * s["KI"]:
             continue
         a_star = alpha * KII_prev / (KII_prev - s["KII"])
-        q, event, _ = prop.advance(start, direction, a_star, length, obstacles, 0.1 * rec["es"].tip_h[t])
+        q, event, _ = adv.advance(start, direction, a_star, length, obstacles, 0.1 * rec["es"].tip_h[t])
         if event == "active":
             crack.points[0 if e == 0 else -1] = q
             moved = True
     return moved
 
 
-def moving_start(hm: HydraulicModel, geo: enr.Geometry, obstacles: prop.Obstacles, increment: float) -> FluidState:
+def moving_start(hm: HydraulicModel, geo: Geometry, obstacles: adv.Obstacles, increment: float) -> FluidState:
     """Start a run from a fracture already propagating in the viscosity regime, not
     from a closed crack: each wing of the HF (an active tip; l the mean distance of the
     active tips from the injection point) holds the M-vertex KGD opening of half-length
@@ -648,12 +666,12 @@ def moving_start(hm: HydraulicModel, geo: enr.Geometry, obstacles: prop.Obstacle
     for tip in geo.tips():
         e = 0 if tip.end == 0 else 1
         if tip.crack == hm.k and crack.state[e] == "active":
-            q, event, j = prop.advance(tip.position, tip.direction, 0.0, increment, obstacles, 0.1 * hm.el.bg.hmin)
-            prop.grow(geo, tip, q, event, j)
+            q, event, j = adv.advance(tip.position, tip.direction, 0.0, increment, obstacles, 0.1 * hm.el.bg.hmin)
+            adv.grow(geo, tip, q, event, j)
     return fs
 
 
-def propagate(hm: HydraulicModel, geo: enr.Geometry, obstacles: prop.Obstacles, increment: float, steps: int,
+def propagate(hm: HydraulicModel, geo: Geometry, obstacles: adv.Obstacles, increment: float, steps: int,
               dt0: float = 1.0, on_step=None, fs: FluidState | None = None) -> list[dict]:
     """The fluid-driven growth loop: at every step the critical Δt (``step``), then
     the tips advance in their kink directions (by ``increment``, or in proportion to
@@ -700,10 +718,10 @@ def propagate(hm: HydraulicModel, geo: enr.Geometry, obstacles: prop.Obstacles, 
             if da <= 0:
                 continue
             s, tip = rec["sifs"][t], tips[t]
-            alpha = float(prop.kink_angle(s["KI"], s["KII"]))
-            q, event, j = prop.advance(tip.position, tip.direction, alpha, da, obstacles,
+            alpha = float(kink_angle(s["KI"], s["KII"]))
+            q, event, j = adv.advance(tip.position, tip.direction, alpha, da, obstacles,
                                        overshoot=0.1 * rec["es"].tip_h[t])
-            prop.grow(geo, tip, q, event, j)
+            adv.grow(geo, tip, q, event, j)
             if event == "active":
                 kinks[0 if tip.end == 0 else 1] = (alpha, s["KII"], tip.position, tip.direction, da)
         previous = (rec["es"], rec["state"].problem.x.copy(), rec["fluid_sigma"])

@@ -1,0 +1,188 @@
+"""The geometric part of a propagation step: where a tip goes, and what stops it.
+
+A tip advances by a given length in its kinked direction (``advance``); a new segment
+that leaves the solid is cut where it does: at a level-set cavity the tip penetrates
+(Eq. (9) enrichment from then on), at the outer boundary or a meshed hole it leaves
+the domain (``grow`` records the state).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dolfrac.xfem.geometry import Cavity
+
+
+@dataclass
+class Obstacles:
+    """What stops a tip: the domain rectangle (xmin, ymin, xmax, ymax), meshed holes
+    ((cx, cy), r) and level-set cavities (``levelset.Cavity``)."""
+
+    bounds: tuple[float, float, float, float]
+    holes: list
+    cavities: list
+
+
+def kinked_direction(direction: np.ndarray, alpha: float) -> np.ndarray:
+    """The tip direction rotated by the kink angle α (counter-clockwise positive)."""
+    c, s = np.cos(alpha), np.sin(alpha)
+    return np.array([c * direction[0] - s * direction[1], s * direction[0] + c * direction[1]])
+
+
+def _exit_parameter(p: np.ndarray, q: np.ndarray, obs: Obstacles) -> tuple[float, str, int]:
+    """First t ∈ (0, 1] where p + t(q − p) leaves the solid: (t, event, index)."""
+    best = (np.inf, "", -1)
+    d = q - p
+    x0, y0, x1, y1 = obs.bounds
+    for k, (lo, hi) in enumerate(((x0, x1), (y0, y1))):
+        for bound in (lo, hi):
+            if d[k] != 0.0:
+                t = (bound - p[k]) / d[k]
+                if 0.0 < t <= 1.0 and t < best[0]:
+                    best = (t, "left-domain", -1)
+    for i, ((cx, cy), r) in enumerate(obs.holes):
+        ts = Cavity.circle((cx, cy), r).segment_intersections(p, q)
+        if len(ts) and ts[0] < best[0]:
+            best = (float(ts[0]), "left-domain", -1)
+    for j, cav in enumerate(obs.cavities):
+        ts = cav.segment_intersections(p, q)
+        if len(ts) and ts[0] < best[0]:
+            best = (float(ts[0]), "penetrated", j)
+    return best
+
+
+def advance(p: np.ndarray, direction: np.ndarray, alpha: float, increment: float, obs: Obstacles,
+            overshoot: float) -> tuple[np.ndarray, str, int]:
+    """New tip position after a fixed ``increment`` in the kinked direction.
+
+    If the new segment leaves the solid, it is cut where it does: for a cavity the
+    crack is prolonged by ``overshoot`` (m) into it (the tip then lies inside the
+    cavity boundary; event "penetrated", cavity index), for the outer boundary or a
+    meshed hole by ``overshoot`` beyond it (event "left-domain"). Otherwise the event
+    is "active"."""
+    dnew = kinked_direction(direction, alpha)
+    q = p + increment * dnew
+    t, event, j = _exit_parameter(p, q, obs)
+    if not np.isfinite(t):
+        return q, "active", -1
+    return p + (t * increment + overshoot) * dnew, event, j
+
+
+def past_cavities(tip, cavities) -> bool:
+    """Whether the tip lies beyond every cavity along its direction of growth:
+    (x_tip − x_c)·d > the cavity's larger semi-axis (it can no longer run into one)."""
+    return all(float((tip.position - c.center) @ tip.direction) > max(c.A, c.B) for c in cavities)
+
+
+def grow(geo, tip, q: np.ndarray, event: str, cavity: int) -> None:
+    """Apply an ``advance`` to the geometry (``enrichment.Geometry``): append the new
+    tip position; a tip that penetrated a cavity or left the domain stops (it is no
+    longer singular) and records its state."""
+    crack = geo.cracks[tip.crack]
+    crack.advance(tip.end, q)
+    if event == "active":
+        return
+    e = 0 if tip.end == 0 else 1
+    crack.state[e] = event
+    if e == 0:
+        crack.tip_start = False
+    else:
+        crack.tip_end = False
+    if event == "penetrated":
+        geo.penetrated[(tip.crack, tip.end)] = cavity
+
+
+# -- the tip advance of a step (every kind of run) ------------------------------------
+
+ADVANCE_TOL = 1e-2  # tips within 1 % of the critical one advance together
+LOCAL_SYMMETRY = 0.1  # |K_II|/K_I after a kink above which a K_II of flipped sign is corrected
+
+
+def critical_tips(ratio: np.ndarray, can_grow: np.ndarray, tol: float = ADVANCE_TOL) -> np.ndarray:
+    """The tips that advance in a step: those that may grow with a propagation ratio
+    (1: critical) within ``tol`` of 1 or of the largest one."""
+    ratio, can_grow = np.asarray(ratio, float), np.asarray(can_grow, bool)
+    if not can_grow.any():
+        return can_grow
+    return can_grow & (ratio >= min(1 - tol, float(np.max(np.where(can_grow, ratio, -np.inf)))))
+
+
+@dataclass(frozen=True)
+class Kink:
+    """The last advance of a tip: kink angle α (rad), K_II before it (Pa·m^½), the old
+    tip position, its direction, and the length advanced (m)."""
+
+    alpha: float
+    KII: float
+    start: np.ndarray
+    direction: np.ndarray
+    length: float
+
+
+def nudge(bg, p: np.ndarray, d: np.ndarray, h: float) -> np.ndarray:
+    """Move a new tip slightly along its direction if it lies within 1e-3·h of a
+    background edge or node (robust tip cells; the shift is at most 5e-3·h).
+    ``bg``: ``xfem.Background``."""
+    from mpi4py import MPI
+
+    from dolfrac.xfem.cut import barycentric
+
+    cx = bg.cells_x()
+    near = np.nonzero(np.linalg.norm(cx.mean(axis=1) - p, axis=1) < 2 * h)[0]
+    comm = bg.mesh.comm
+    q = p
+    for k in range(6):
+        q = p + k * 1e-3 * h * d
+        lam = barycentric(cx[near], np.broadcast_to(q, (len(near), 1, 2)).copy())[:, 0] if len(near) \
+            else np.ones((0, 3))
+        inside = np.all(lam >= -1e-12, axis=1)
+        margin = comm.allreduce(lam[inside].min(axis=1).max() if inside.any() else -1.0, op=MPI.MAX)
+        if margin > 1e-3 or margin < 0:
+            return q
+    return q
+
+
+def advance_tips(geo, tips, sifs: list[dict], lengths: np.ndarray, obs: Obstacles, tip_h, bg=None) -> dict:
+    """Advance every tip t by ``lengths[t]`` (m, 0: it stays) in the kink direction of
+    its SIFs (Eq. (18)): cut at a cavity (penetrates), the boundary or a meshed hole
+    (leaves the domain), moved off background edges (``nudge``, given ``bg``).
+    Returns the ``Kink`` of each tip that is still active, by (crack, end)."""
+    from dolfrac.propagation.criteria import kink_angle
+
+    kinks = {}
+    for t, (tip, s) in enumerate(zip(tips, sifs)):
+        da = float(lengths[t])
+        if da <= 0:
+            continue
+        alpha = float(kink_angle(s["KI"], s["KII"]))
+        h = tip_h[t]
+        q, event, j = advance(tip.position, tip.direction, alpha, da, obs, overshoot=0.1 * h)
+        if event == "active" and bg is not None:
+            q = nudge(bg, q, kinked_direction(tip.direction, alpha), h)
+        grow(geo, tip, q, event, j)
+        if event == "active":
+            kinks[(tip.crack, tip.end)] = Kink(alpha, s["KII"], tip.position, tip.direction, da)
+    return kinks
+
+
+def local_symmetry(geo, tips, sifs: list[dict], kinks: dict, obs: Obstacles, tip_h) -> int:
+    """The principle of local symmetry over a finite increment: a tip whose K_II
+    changed sign after its last kink α (and is still above ``LOCAL_SYMMETRY`` K_I)
+    overshot the curving path. K_II varies about linearly with the kink angle, from
+    K_II,prev at α = 0 (the straight continuation sees about the same field) to
+    K_II at α, so K_II = 0 at α* = α K_II,prev/(K_II,prev − K_II): the last segment is
+    turned to α* about its start (same length). ``kinks``: the ``advance_tips`` of the
+    last step. Returns the number of tips turned (the step is then solved again)."""
+    moved = 0
+    for t, (tip, s) in enumerate(zip(tips, sifs)):
+        k = kinks.get((tip.crack, tip.end))
+        if k is None or s["KI"] <= 0:
+            continue
+        if s["KII"] * k.KII >= 0 or abs(s["KII"]) <= LOCAL_SYMMETRY * s["KI"]:
+            continue
+        a_star = k.alpha * k.KII / (k.KII - s["KII"])
+        q, event, _ = advance(k.start, k.direction, a_star, k.length, obs, 0.1 * tip_h[t])
+        if event == "active":
+            geo.cracks[tip.crack].points[0 if tip.end == 0 else -1] = q
+            moved += 1
+    return moved

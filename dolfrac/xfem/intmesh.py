@@ -1,0 +1,166 @@
+"""The integration mesh: the level-set-cut quadrature of the cut region as a mesh.
+
+The integration mesh M_cut holds only the *cut region*: the background cells that are
+cut by a crack or a cavity boundary, contain a tip, or lie in the support of an
+enriched node. Each such cell is split into sub-triangles that conform to every
+discontinuity in it (``cut.build_subcells``); sub-cells inside a cavity are dropped.
+Cells outside the cut region (the "standard region") are integrated on the
+background mesh itself, so FFCx's standard rules on both meshes are the cut
+quadrature. Sub-cells live on the rank that owns their parent; M_cut shares vertices
+between sub-cells of one rank (so crack facets, including crack segments that run
+along a background edge, are interior facets for ``dS``) and none across ranks.
+
+Tags: crack faces on M_cut (``kinds.HF_FACE`` for hydraulic fractures, ``kinds.nf_face(k)``
+for natural fracture k), outer-boundary facets of M_cut with the background's boundary
+ids, the standard-region cells and their boundary facets on the background mesh.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import basix.ufl
+import numpy as np
+import ufl
+from dolfinx import mesh as dmesh
+
+from dolfrac.xfem import cut
+from dolfrac.xfem.background import Background
+from dolfrac.xfem.geometry import GEOM_TOL, Geometry
+from dolfrac.xfem.kinds import HF_FACE, STD_REGION, nf_face
+
+
+@dataclass
+class IntegrationMesh:
+    """The cut region as a mesh and the tags of both meshes.
+
+    ``mesh``: M_cut; ``parent`` (nc,): local background cell of each sub-cell;
+    ``region``: the background cells of the cut region; ``std_cells``: the others
+    (outside every cavity); ``crack_facets[k]`` / ``crack_facet_vertices[k]``: the
+    M_cut facets on crack k and their vertices; ``facet_tags``: crack faces and outer
+    boundary on M_cut; ``std_cell_tags``, ``std_facet_tags``: the standard region
+    and its boundary facets on the background mesh.
+    """
+
+    mesh: dmesh.Mesh
+    parent: np.ndarray
+    region: np.ndarray
+    std_cells: np.ndarray
+    crack_facets: dict[int, np.ndarray]
+    crack_facet_vertices: dict[int, np.ndarray]
+    facet_tags: dmesh.MeshTags
+    std_cell_tags: dmesh.MeshTags
+    std_facet_tags: dmesh.MeshTags
+
+
+def _keep_local(comm, nparts, cell_types, cells):
+    from dolfinx import graph
+
+    n = sum(len(c) for c in cells) // 3
+    return graph.adjacencylist(np.full((n, 1), comm.rank, dtype=np.int32))._cpp_object
+
+
+def build(bg: Background, geo: Geometry, cls: cut.CellClassification, tips: list, enriched_cell: np.ndarray,
+          opts: cut.CutOptions, splits=()) -> IntegrationMesh:
+    """The integration mesh of the cut region: the cells touched by a crack, cut by a
+    cavity, holding a tip, or ``enriched_cell`` (owned cells with an enriched node);
+    ``splits``: (point, crack) pairs that must be sub-cell vertices (``cut.build_subcells``)."""
+    n = bg.n_owned
+    region = enriched_cell.copy()
+    for k in range(len(geo.cracks)):
+        region |= cls.piece[k][:n]
+    for c in cls.cavity_cut:
+        region |= c[:n]
+    for c in cls.tip_cell:
+        if 0 <= c < n:
+            region[c] = True
+    region &= ~cls.inside[:n]
+    region_cells = np.nonzero(region)[0]
+    sub = cut.build_subcells(bg.cells_x(), region_cells, cls, geo.cracks, geo.cavities, tips, opts,
+                             bg.cavity_cache, splits)
+    std_cells = np.nonzero(~region & ~cls.inside[:n])[0].astype(np.int32)
+    comm = bg.mesh.comm
+    voff = comm.exscan(len(sub.x)) or 0
+    el = ufl.Mesh(basix.ufl.element("Lagrange", "triangle", 1, shape=(2,)))
+    cm = dmesh.create_mesh(comm, sub.cells + voff, el, sub.x, partitioner=_keep_local if comm.size > 1 else None)
+    coff = comm.exscan(len(sub.cells)) or 0
+    order = cm.topology.original_cell_index - coff
+    nc = cm.topology.index_map(2).size_local
+    assert nc == len(sub.cells) and np.all((order >= 0) & (order < nc)), "cut mesh cells moved rank"
+    parent = sub.parent[order]
+    crack_facets, crack_vertices, facet_tags = _crack_and_boundary_tags(bg, geo, cm, parent)
+    std_cell_tags, std_facet_tags = _standard_region_tags(bg, std_cells)
+    return IntegrationMesh(cm, parent, region_cells, std_cells, crack_facets, crack_vertices, facet_tags,
+                           std_cell_tags, std_facet_tags)
+
+
+def _crack_and_boundary_tags(bg: Background, geo: Geometry, cm: dmesh.Mesh, parent: np.ndarray):
+    """Crack facets of M_cut per crack (and their vertices), and the facet tags of M_cut:
+    crack faces, and exterior facets on a tagged edge of their parent cell."""
+    cm.topology.create_connectivity(1, 0)
+    cm.topology.create_connectivity(1, 2)
+    cm.topology.create_connectivity(2, 1)
+    nf = cm.topology.index_map(1).size_local + cm.topology.index_map(1).num_ghosts
+    fv = dmesh.entities_to_geometry(cm, 1, np.arange(nf, dtype=np.int32))
+    X = cm.geometry.x[:, :2]
+    p0, p1 = X[fv[:, 0]], X[fv[:, 1]]
+    mid = 0.5 * (p0 + p1)
+    f2c = cm.topology.connectivity(1, 2)
+    ncell = np.diff(f2c.offsets)
+    # a crack facet lies on the crack up to the snapping of cut.subdivide_cell
+    # (relative to the longest edge of its parent cell)
+    cell0 = f2c.array[f2c.offsets[:-1]]
+    par_x = bg.cells_x(parent[cell0])
+    h_par = np.max(np.linalg.norm(par_x - np.roll(par_x, 1, axis=1), axis=2), axis=1)
+    tol = 1.01 * cut.SNAP_TOL * h_par + 1e3 * GEOM_TOL * bg.hmin
+    facets, values = [], []
+    crack_facets: dict[int, np.ndarray] = {}
+    crack_vertices: dict[int, np.ndarray] = {}
+    f2v = cm.topology.connectivity(1, 0)
+    two = ncell == 2
+    cell1 = np.where(two, f2c.array[np.minimum(f2c.offsets[:-1] + 1, len(f2c.array) - 1)], cell0)
+    cent = cm.geometry.x[:, :2][cm.geometry.dofmaps[0]].mean(axis=1)
+    for k, crack in enumerate(geo.cracks):
+        on = (np.abs(crack.signed_distance(mid)) < tol) & (np.abs(crack.signed_distance(p0)) < tol) \
+            & (np.abs(crack.signed_distance(p1)) < tol) & two
+        # ... and it separates the two sides (not a small sub-cell edge near the crack)
+        cand = np.nonzero(on)[0]
+        side0 = crack.signed_distance(cent[cell0[cand]]) > 0
+        side1 = crack.signed_distance(cent[cell1[cand]]) > 0
+        f = cand[side0 != side1]
+        crack_facets[k] = f
+        crack_vertices[k] = np.unique(f2v.array.reshape(-1, 2)[f].ravel()) if len(f) else np.empty(0, dtype=np.int64)
+        facets.append(f)
+        values.append(np.full(len(f), HF_FACE if crack.kind == "HF" else nf_face(k), dtype=np.int32))
+    ext = np.nonzero(ncell == 1)[0]
+    if len(ext):
+        cell_of = f2c.array[f2c.offsets[ext]]
+        par = parent[cell_of]
+        lam = cut.barycentric(bg.cells_x(par), np.stack([p0[ext], p1[ext]], axis=1))
+        on_edge = np.all(np.abs(lam) < 1e-8, axis=1)  # (n, 3): λ_j = 0 at both ends
+        has = on_edge.any(axis=1)
+        j = np.argmax(on_edge, axis=1)
+        tag = bg.edge_tag[par, j]
+        sel = has & (tag > 0)
+        facets.append(ext[sel])
+        values.append(tag[sel])
+    f = np.concatenate(facets).astype(np.int32) if facets else np.empty(0, np.int32)
+    v = np.concatenate(values).astype(np.int32) if values else np.empty(0, np.int32)
+    order = np.argsort(f, kind="stable")
+    f, v = f[order], v[order]
+    uniq, first = np.unique(f, return_index=True)
+    return crack_facets, crack_vertices, dmesh.meshtags(cm, 1, uniq, v[first])
+
+
+def _standard_region_tags(bg: Background, std_cells: np.ndarray):
+    """The standard-region cells and their tagged boundary facets on the background."""
+    bgm = bg.mesh
+    cell_tags = dmesh.meshtags(bgm, 2, std_cells, np.full(len(std_cells), STD_REGION, dtype=np.int32))
+    ft = bg.facet_tags
+    if ft is None or not len(ft.indices):
+        return cell_tags, dmesh.meshtags(bgm, 1, np.empty(0, np.int32), np.empty(0, np.int32))
+    bf2c = bgm.topology.connectivity(1, 2)
+    is_std = np.zeros(bgm.topology.index_map(2).size_local + bgm.topology.index_map(2).num_ghosts, bool)
+    is_std[std_cells] = True
+    keep = is_std[bf2c.array[bf2c.offsets[ft.indices]]]
+    return cell_tags, dmesh.meshtags(bgm, 1, ft.indices[keep], ft.values[keep])

@@ -1,0 +1,262 @@
+"""Enrichment kinds of Eq. (7) (the registry) and the tags of both meshes.
+
+Each enrichment *kind* (Heaviside H, tip branch functions F_1..F_4 of Eq. (8),
+penetration P of Eq. (9), ...) is an object in ``REGISTRY`` that says which nodes it
+enriches (``node_masks``), what its functions are worth at points (``values``,
+``gradients``, evaluated in numpy at the quadrature points), on crack facets
+(``facet_functions`` in UFL, ``facet_values`` its numpy twin) and at a node (the
+shift of shifted enrichment). A new kind (the T-junction J) is a new class appended
+to the registry: the space, P and the forms loop over the registry and do not change.
+
+The cavity (void) enrichment C(x) of Eq. (7) is the integration domain itself:
+sub-cells inside a cavity are dropped and nodes whose support is all inside a cavity
+carry no stiffness (their dofs are pinned); a separate b_I would be linearly
+dependent on u_I on the solid part, so none is added.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import ufl
+
+from dolfrac.xfem import cut
+from dolfrac.xfem.background import Background
+from dolfrac.xfem.geometry import Geometry, Tip
+from dolfrac.xfem.layout import node_sum
+
+# Tags used on both meshes (boundary ids come from meshing: 1..5).
+STD_REGION = 1
+CUT_PLAIN = 1  # cut-mesh cells without branch functions (degree-2 quadrature)
+CUT_TIP = 2  # cut-mesh cells where a branch function lives (high degree)
+HF_FACE = 100  # crack faces of hydraulic fractures
+NF_FACE = 101  # faces of natural fractures: crack k's are tagged nf_face(k)
+
+
+def nf_face(k: int) -> int:
+    """Cut-mesh facet tag of the faces of natural fracture k (its index in
+    ``Geometry.cracks``), so that each NF carries its own friction parameters."""
+    return NF_FACE + k
+
+
+@dataclass
+class NodeContext:
+    """What node selection needs: the background, the cell classification and the
+    geometry. Node sums are across ranks (``layout.node_sum``)."""
+
+    bg: Background
+    geo: Geometry
+    cls: cut.CellClassification
+    tips: list[Tip]
+    tip_h: list[float]  # size √(2·area) of each tip's cell (m)
+    tip_radius_factor: float = 2.0  # tip enrichment radius / tip_h (0: tip cell only)
+
+    def sum_over_support(self, values: np.ndarray) -> np.ndarray:
+        return node_sum(self.bg.imap, self.bg.cell_nodes[: self.bg.n_owned], values)
+
+
+# ---------------------------------------------------------------------------------
+# Enrichment kinds (the registry)
+
+
+class _SignKind:
+    """Shared part of the ±1 kinds (Heaviside, penetration): one function, constant
+    on each sub-cell (evaluated at its centroid), zero gradient, the DG0 cell data is
+    the value itself and the same value serves on crack facets."""
+
+    n_functions = 1
+    n_data = 1
+    constant_per_cell = True
+    on_boundary = True
+    persistent = True  # an instance means the same thing after the level sets move
+
+    def crack_of(self, inst) -> int:
+        return inst
+
+    def values(self, ctx: NodeContext, inst, x: np.ndarray) -> np.ndarray:
+        phi = ctx.geo.cracks[self.crack_of(inst)].signed_distance(x, extend=self.extend_end(inst))
+        return np.where(phi >= 0, 1.0, -1.0)[:, None]
+
+    def extend_end(self, inst):
+        return False
+
+    def gradients(self, ctx: NodeContext, inst, x: np.ndarray) -> np.ndarray:
+        return np.zeros((len(x), 1, 2))
+
+    def cell_data(self, ctx: NodeContext, inst, x: np.ndarray) -> np.ndarray:
+        return self.values(ctx, inst, x)
+
+    def inactive_data(self, n: int) -> np.ndarray:
+        return np.zeros((n, 1))
+
+    def facet_functions(self, cd, x):
+        return [cd[0]]
+
+    def facet_values(self, cd: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """numpy twin of ``facet_functions``: cell data cd (n, n_data) of the cell on
+        one side, points x (n, 2) of its crack facet → (n, n_functions)."""
+        return cd[:, :1].copy()
+
+
+class Heaviside(_SignKind):
+    """H(x) = ±1 on either side of crack k (sign of φ_k); Eq. (7), second sum.
+
+    Nodes: support touched by crack k, no tip of crack k in it, and the smaller side
+    holds more than ``min_area_fraction`` of the support (else the dof is dropped: it
+    would make K near singular)."""
+
+    name = "heaviside"
+    min_area_fraction = 1e-4
+
+    def instances(self, geo: Geometry) -> list[int]:
+        return list(range(len(geo.cracks)))
+
+    def node_masks(self, ctx: NodeContext) -> list[np.ndarray]:
+        masks = []
+        tip_nodes = TipBranch.tip_node_masks(ctx)
+        for k, _ in enumerate(ctx.geo.cracks):
+            touched = ctx.cls.piece[k][: ctx.bg.n_owned].astype(float)
+            s = ctx.sum_over_support(np.column_stack([touched, ctx.cls.area_side[k]]))
+            small = np.minimum(s[:, 1], s[:, 2])
+            ok = (s[:, 0] > 0) & (small > self.min_area_fraction * (s[:, 1] + s[:, 2]))
+            for t, tip in enumerate(ctx.tips):
+                if tip.crack == k:
+                    ok &= ~tip_nodes[t]
+            for (kc, _end), j in ctx.geo.penetrated.items():
+                if kc == k:
+                    ok &= ~Penetration.support_masks(ctx, k, j)
+            masks.append(ok)
+        return masks
+
+
+class Penetration(_SignKind):
+    """P(x) of Eq. (9) for a crack that has entered a cavity: H on the solid side, 0
+    inside (the sub-cells there are dropped). H is the side of the crack prolonged
+    into the cavity. Nodes: support contains both the crack and the cavity boundary."""
+
+    name = "penetration"
+
+    def instances(self, geo: Geometry) -> list[tuple[int, int, int]]:
+        return [(k, end, j) for (k, end), j in sorted(geo.penetrated.items())]
+
+    def crack_of(self, inst) -> int:
+        return inst[0]
+
+    def extend_end(self, inst):
+        return inst[1]  # prolonged into the cavity it entered
+
+    @staticmethod
+    def support_masks(ctx: NodeContext, k: int, j: int) -> np.ndarray:
+        n = ctx.bg.n_owned
+        both = np.column_stack([ctx.cls.piece[k][:n], ctx.cls.cavity_cut[j][:n]])
+        s = ctx.sum_over_support(both.astype(float))
+        return (s[:, 0] > 0) & (s[:, 1] > 0)
+
+    def node_masks(self, ctx: NodeContext) -> list[np.ndarray]:
+        out = []
+        for k, _, j in self.instances(ctx.geo):
+            s = ctx.sum_over_support(ctx.cls.area_side[k][: ctx.bg.n_owned])
+            ok = np.minimum(s[:, 0], s[:, 1]) > Heaviside.min_area_fraction * s.sum(axis=1)
+            out.append(self.support_masks(ctx, k, j) & ok)
+        return out
+
+
+class TipBranch:
+    """Crack-tip branch functions of Eq. (8) in the tip's polar frame (r, θ).
+
+    r = |x − x_tip| and θ = atan2(φ, ψ), with φ the signed distance to the crack
+    (prolonged ahead of the tip) and ψ = (x − x_tip)·t: θ = ±π exactly on the crack
+    faces behind the tip, also where the crack is kinked, and θ is the polar angle of
+    the tip frame near the tip. Values and gradients are evaluated in numpy at the
+    quadrature points (no symbolic atan2 in the kernels). On crack facets φ = 0, so
+    F = (S√r, 0, 0, 0) with S = ±1 the side of the restricted cell.
+
+    Nodes: those of the cell containing the tip, plus all nodes within
+    ``tip_radius_factor``·h_tip of it (geometrical enrichment: with the topological
+    set alone the SIFs converge visibly slower), at most half the crack length.
+    Limitation: θ jumps across the whole ray behind the tip, so a crack shorter than
+    about two cells (the tip supports reach past the other tip) gets a spurious
+    discontinuity beyond its far tip; such cracks are not resolved by the mesh anyway.
+    Cell data: (x_tip, y_tip, S).
+    """
+
+    name = "tip"
+    n_functions = 4
+    n_data = 3
+    constant_per_cell = False
+    on_boundary = False
+    persistent = False  # tips are renumbered and move
+
+    def instances(self, geo: Geometry) -> list[int]:
+        return list(range(len(geo.tips())))
+
+    @staticmethod
+    def tip_node_masks(ctx: NodeContext) -> list[np.ndarray]:
+        out = []
+        for t, tip in enumerate(ctx.tips):
+            mark = np.zeros((ctx.bg.n_owned, 1))
+            c = ctx.cls.tip_cell[t]
+            if 0 <= c < ctx.bg.n_owned:
+                mark[c] = 1.0
+            m = ctx.sum_over_support(mark)[:, 0] > 0
+            # the branch cut of θ is a ray behind the tip: keep the geometrical set
+            # within half the crack (beyond the far tip the ray is not a crack)
+            radius = min(ctx.tip_radius_factor * ctx.tip_h[t], 0.5 * ctx.geo.cracks[tip.crack].length)
+            m |= np.linalg.norm(ctx.bg.xn - tip.position, axis=1) < radius
+            out.append(m)
+        return out
+
+    def node_masks(self, ctx: NodeContext) -> list[np.ndarray]:
+        return self.tip_node_masks(ctx)
+
+    @staticmethod
+    def _polar(ctx: NodeContext, t: int, x: np.ndarray):
+        tip = ctx.tips[t]  # prolong the crack beyond this tip only (not past the other one)
+        phi, dphi = ctx.geo.cracks[tip.crack].signed_distance_gradient(x, extend=tip.end)
+        if tip.end == 0:  # the polyline runs away from this tip: flip φ's sign
+            phi, dphi = -phi, -dphi
+        d = x - tip.position
+        r = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
+        psi = d @ tip.direction
+        th = np.arctan2(phi, psi)
+        rho2 = np.maximum(phi**2 + psi**2, 1e-300)
+        dth = (psi[:, None] * dphi - phi[:, None] * tip.direction[None, :]) / rho2[:, None]
+        return r, d / r[:, None], th, dth
+
+    def values(self, ctx: NodeContext, t: int, x: np.ndarray) -> np.ndarray:
+        r, _, th, _ = self._polar(ctx, t, x)
+        sr = np.sqrt(r)
+        return np.column_stack([sr * np.sin(th / 2), sr * np.cos(th / 2),
+                                sr * np.sin(th) * np.sin(th / 2), sr * np.sin(th) * np.cos(th / 2)])
+
+    def gradients(self, ctx: NodeContext, t: int, x: np.ndarray) -> np.ndarray:
+        r, dr, th, dth = self._polar(ctx, t, x)
+        sr = np.sqrt(r)
+        s2, c2, s1, c1 = np.sin(th / 2), np.cos(th / 2), np.sin(th), np.cos(th)
+        a = np.column_stack([s2, c2, s1 * s2, s1 * c2]) / (2 * sr[:, None])  # ∂F/∂r
+        b = sr[:, None] * np.column_stack([c2 / 2, -s2 / 2, c1 * s2 + s1 * c2 / 2, c1 * c2 - s1 * s2 / 2])
+        return a[:, :, None] * dr[:, None, :] + b[:, :, None] * dth[:, None, :]
+
+    def cell_data(self, ctx: NodeContext, t: int, x: np.ndarray) -> np.ndarray:
+        tip = ctx.tips[t]
+        phi = ctx.geo.cracks[tip.crack].signed_distance(x, extend=tip.end)
+        S = np.where(phi > 0, 1.0, -1.0) * (-1.0 if tip.end == 0 else 1.0)
+        return np.column_stack([np.broadcast_to(tip.position, (len(x), 2)), S])
+
+    def inactive_data(self, n: int) -> np.ndarray:
+        return np.tile([1e30, 1e30, 0.0], (n, 1))
+
+    def facet_functions(self, cd, x):
+        d = x - ufl.as_vector([cd[0], cd[1]])
+        sr = ufl.sqrt(ufl.sqrt(ufl.dot(d, d)))
+        return [cd[2] * sr, 0, 0, 0]
+
+    def facet_values(self, cd: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """numpy twin of ``facet_functions`` (S√r, 0, 0, 0); an inactive cell (S = 0,
+        a far-away tip) gives 0."""
+        sr = np.sqrt(np.linalg.norm(x - cd[:, :2], axis=1))
+        return np.column_stack([cd[:, 2] * sr, np.zeros((len(x), 3))])
+
+
+REGISTRY: list = [Heaviside(), TipBranch(), Penetration()]
