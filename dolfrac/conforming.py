@@ -406,10 +406,11 @@ def _size_field(geo: Geometry, sizes: MeshSizes, line_curves: list[int]) -> None
         m = fld.add("Min")
         fld.setNumbers(m, "FieldsList", fields)
         fld.setAsBackgroundMesh(m)
-    for name, value in (("Mesh.MeshSizeExtendFromBoundary", 0), ("Mesh.MeshSizeFromPoints", 0),
-                        ("Mesh.MeshSizeFromCurvature", 0), ("Mesh.MeshSizeMax", sizes.h),
-                        ("Mesh.Algorithm", 6)):
-        gmsh.option.setNumber(name, value)
+    gmsh.option.setNumber("Mesh.MeshSizeMax", sizes.h)
+
+
+_MESH_OPTIONS = {"General.Terminal": 0, "Mesh.MeshSizeExtendFromBoundary": 0, "Mesh.MeshSizeFromPoints": 0,
+                 "Mesh.MeshSizeFromCurvature": 0, "Mesh.Algorithm": 6}
 
 
 def _orient(curves: list[int], xy: np.ndarray) -> None:
@@ -499,7 +500,7 @@ def _check_slits(tri, crack_edges, boundary_edges, boundary_nodes, tol) -> None:
                            f"{_node_xy(nodes[bad][:3]).tolist()} ({copies[bad][:3]} instead of {sectors[bad][:3]})")
 
 
-def _gmsh_slit_model(geo: Geometry, sizes: MeshSizes) -> int:
+def _gmsh_slit_model(geo: Geometry, sizes: MeshSizes, refine: int = 0) -> int:
     """Build, mesh and slit the gmsh model (rank 0) with physical groups for the
     surface, the sides and the holes; return the number of triangles.
 
@@ -511,6 +512,8 @@ def _gmsh_slit_model(geo: Geometry, sizes: MeshSizes) -> int:
     line_curves = [c for cs in cracks.values() for c in cs] + [c for cs in holes.values() for c in cs]
     _size_field(geo, sizes, line_curves)
     gmsh.model.mesh.generate(2)
+    for _ in range(refine):
+        gmsh.model.mesh.refine()
     if geo.holes:
         gmsh.model.mesh.setOrder(2)
     for k, curves in cracks.items():
@@ -563,7 +566,7 @@ def _crack_face_tags(msh: dmesh.Mesh, geo: Geometry, known: np.ndarray) -> tuple
     return facets, values
 
 
-def build_mesh(geo: Geometry, sizes: MeshSizes, comm: MPI.Comm = MPI.COMM_WORLD) -> CrackMesh:
+def build_mesh(geo: Geometry, sizes: MeshSizes, comm: MPI.Comm = MPI.COMM_WORLD, refine: int = 0) -> CrackMesh:
     """Mesh ``geo`` with gmsh on rank 0 (cracks as slits, graded towards the tips) and
     distribute it over ``comm``. Holes get 6-node (curved) triangles, else 3-node."""
     owns = comm.rank == _ROOT and not gmsh.isInitialized()
@@ -572,14 +575,16 @@ def build_mesh(geo: Geometry, sizes: MeshSizes, comm: MPI.Comm = MPI.COMM_WORLD)
     result, error = None, None
     try:
         if comm.rank == _ROOT:
-            terminal = gmsh.option.getNumber("General.Terminal")
-            gmsh.option.setNumber("General.Terminal", 0)
+            saved = {k: gmsh.option.getNumber(k) for k in (*_MESH_OPTIONS, "Mesh.MeshSizeMax")}
+            for k, v in _MESH_OPTIONS.items():
+                gmsh.option.setNumber(k, v)
             gmsh.model.add("dolfrac_conforming")
             try:
-                result = _gmsh_slit_model(geo, sizes)
+                result = _gmsh_slit_model(geo, sizes, refine)
             except Exception as exc:  # re-raised on every rank below
                 error = exc
-            gmsh.option.setNumber("General.Terminal", terminal)
+            for k, v in saved.items():
+                gmsh.option.setNumber(k, v)
         result, error = comm.bcast((result, error), root=_ROOT)
         if error is not None:
             raise error
@@ -665,7 +670,7 @@ class ElasticProblem:
         self._bcs = self._dirichlet()
         v, w = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
         # P2 on straight cells: degree 2 is exact; curved (hole) cells get 4
-        qd = 2 * (degree - 1) + (2 if msh.geometry.cmap.degree > 1 else 0)
+        qd = 2 * (degree - 1) + (2 if msh.geometry.cmaps[0].degree > 1 else 0)
         dx = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": qd})
         ds = ufl.Measure("ds", domain=msh, subdomain_data=cm.facet_tags)
         n = ufl.FacetNormal(msh)
