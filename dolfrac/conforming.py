@@ -44,7 +44,7 @@ from dolfrac.forms.elasticity import Material, linear_elastic
 __all__ = [
     "SIDES", "Hole", "Crack", "Geometry", "Tip", "MeshSizes", "CrackMesh", "Supports", "Loads",
     "ElasticProblem", "SIF", "InteractionIntegral", "Opening",
-    "end_kinds", "crossings", "tips", "default_radii", "build_mesh", "face_tag", "opening",
+    "end_kinds", "crossings", "slit_order", "tips", "default_radii", "build_mesh", "face_tag", "opening",
 ]
 
 SIDES = ("left", "right", "bottom", "top")
@@ -133,6 +133,10 @@ class Geometry:
                 raise ValueError(f"crack {k}: an end lies outside the material")
         end_kinds(self)  # refuses ends that meet
         crossings(self)  # refuses self-crossing and overlapping cracks
+        try:
+            slit_order(self)
+        except graphlib.CycleError as exc:
+            raise ValueError(f"cracks {exc.args[1]} end on each other: no order to slit them in") from exc
 
     @property
     def tol(self) -> float:
@@ -196,10 +200,12 @@ def end_kinds(geo: Geometry) -> list[tuple[str, str]]:
     return kinds
 
 
-def _junction_parents(geo: Geometry) -> dict[int, set[int]]:
-    """For each crack, the cracks on which one of its ends lies (T-junctions)."""
-    return {k: {j for p in c.xy[[0, -1]] for j in range(len(geo.cracks)) if j != k and _on_crack(geo, p, j)}
-            for k, c in enumerate(geo.cracks)}
+def slit_order(geo: Geometry) -> list[int]:
+    """Crack indices in the order they are slit: a crack after those its ends lie on
+    (the through crack of a T-junction before its stem; see ``_crack_plugin``)."""
+    parents = {k: {j for p in c.xy[[0, -1]] for j in range(len(geo.cracks)) if j != k and _on_crack(geo, p, j)}
+               for k, c in enumerate(geo.cracks)}
+    return list(graphlib.TopologicalSorter(parents).static_order())
 
 
 def crossings(geo: Geometry) -> np.ndarray:
@@ -287,7 +293,8 @@ class MeshSizes:
     and kinks, ``h_line`` along cracks and hole walls (default h); ``grading`` is the
     size gradient g: the size grows as h(d) = h_tip + g·d with the distance d from the
     nearest tip (and likewise from the lines), up to h. ``scaled(f)`` multiplies every
-    size and g by f, so that all elements shrink by f: a refinement study is one loop."""
+    size and g by f, so that all elements shrink by f (a new, not nested mesh); for
+    convergence studies prefer the nested family ``build_mesh(..., refine=n)``."""
 
     h: float
     h_tip: float
@@ -307,7 +314,8 @@ class MeshSizes:
 class CrackMesh:
     """A distributed slit mesh: ``facet_tags`` carry the outer sides (``tags["left"]``,
     ...), the hole walls (``tags["hole0"]``, ...) and both faces of every crack
-    (``face_tag(k, ±1)``, also ``tags["crack0+"]``, ``tags["crack0-"]``)."""
+    (``face_tag(k, ±1)``, also ``tags["crack0+"]``, ``tags["crack0-"]``);
+    ``num_cells`` is the global number of triangles."""
 
     mesh: dmesh.Mesh
     facet_tags: dmesh.MeshTags
@@ -504,8 +512,7 @@ def _gmsh_slit_model(geo: Geometry, sizes: MeshSizes, refine: int = 0) -> int:
     """Build, mesh and slit the gmsh model (rank 0) with physical groups for the
     surface, the sides and the holes; return the number of triangles.
 
-    The cracks are slit one at a time, a crack after those its ends lie on (so that a
-    T-junction's through crack is split before its stem)."""
+    The cracks are slit one at a time in ``slit_order``."""
     _occ_model(geo)
     sides, holes, cracks = _classify_curves(geo)
     surfaces = [t for _, t in gmsh.model.getEntities(2)]
@@ -519,9 +526,9 @@ def _gmsh_slit_model(geo: Geometry, sizes: MeshSizes, refine: int = 0) -> int:
     for k, curves in cracks.items():
         _orient(curves, geo.cracks[k].xy)
     boundary_edges = _line_corner_nodes([c for cs in (*sides.values(), *holes.values()) for c in cs])
-    crack_edges = _line_corner_nodes(line_curves[:sum(map(len, cracks.values()))])
+    crack_edges = _line_corner_nodes([c for cs in cracks.values() for c in cs])
     tip_xy = np.array([t.position for t in tips(geo)]).reshape(-1, 2)
-    for k in graphlib.TopologicalSorter(_junction_parents(geo)).static_order():
+    for k in slit_order(geo):
         ends, n = np.unique(_line_corner_nodes(cracks[k]), return_counts=True)
         ends = ends[n == 1]
         is_tip = (np.linalg.norm(_node_xy(ends)[:, None] - tip_xy[None], axis=2).min(axis=1) < geo.tol
@@ -557,7 +564,7 @@ def _crack_face_tags(msh: dmesh.Mesh, geo: Geometry, known: np.ndarray) -> tuple
     owner = np.concatenate([np.full(len(c.points) - 1, k) for k, c in enumerate(geo.cracks)])
     d = _segment_distance(mid_f, seg_a, seg_b)
     j = d.argmin(axis=1)
-    if np.any(d[np.arange(len(facets)), j] > 1e3 * geo.tol):
+    if np.any(d[np.arange(len(facets)), j] > 10 * geo.tol):
         raise RuntimeError("boundary facets off the outer boundary, the holes and the cracks")
     t = seg_b[j] - seg_a[j]
     v = mid_c - mid_f
@@ -567,8 +574,10 @@ def _crack_face_tags(msh: dmesh.Mesh, geo: Geometry, known: np.ndarray) -> tuple
 
 
 def build_mesh(geo: Geometry, sizes: MeshSizes, comm: MPI.Comm = MPI.COMM_WORLD, refine: int = 0) -> CrackMesh:
-    """Mesh ``geo`` with gmsh on rank 0 (cracks as slits, graded towards the tips) and
-    distribute it over ``comm``. Holes get 6-node (curved) triangles, else 3-node."""
+    """Mesh ``geo`` with gmsh on rank 0 (graded towards the tips, ``refine`` times split
+    uniformly, each triangle in four: a nested family), slit the cracks and distribute
+    the mesh over ``comm``. With holes the triangles are 6-node (curved walls), else
+    3-node. Raises RuntimeError if the slit mesh fails its check (``_check_slits``)."""
     owns = comm.rank == _ROOT and not gmsh.isInitialized()
     if owns:
         gmsh.initialize(interruptible=False)

@@ -8,7 +8,8 @@ mouths, kinks, T- and X-junctions, and symmetry of junction problems. The ``slow
 refine every mesh size by a factor f (``MeshSizes.scaled``) and print the tables of the
 report (``pytest -m slow -s tests/test_conforming.py``).
 
-E = 30 GPa, ν = 0.2, plane strain, a = 1 m unless said.
+E = 30 GPa, ν = 0.2, plane strain, a = 1 m unless said. The whole file also runs under
+``mpiexec -n 2`` (gmsh on rank 0, the mesh distributed, integrals summed).
 """
 
 from __future__ import annotations
@@ -21,6 +22,9 @@ import pytest
 from dolfrac import analytic
 from dolfrac import conforming as cf
 from dolfrac.forms.elasticity import Material
+from dolfinx import fem  # after dolfrac (it imports dolfinx_solver first)
+
+pytestmark = pytest.mark.mpi  # also under mpiexec (-n 2: same values)
 
 E, NU = 30e9, 0.2
 MAT = Material(E, NU)
@@ -148,6 +152,42 @@ def test_griffith_plate_against_tada():
         assert abs(r.KII) / K < 1e-3
 
 
+def test_half_plate_with_rollers():
+    """The right half of the Griffith plate: an edge crack 0 < x < a whose mouth is on
+    the symmetry plane x = 0, held by rollers u_x = 0 there: the tip sees Tada's K_I."""
+    geo = cf.Geometry((0, -15, 5, 15), cracks=[cf.Crack([(0, 0), (A, 0)])])
+    assert cf.end_kinds(geo) == [("boundary", "tip")]
+    cm = cf.build_mesh(geo, cf.MeshSizes(h=1.0, h_tip=0.002, h_line=0.05, grading=0.25))
+    prob = cf.ElasticProblem(cm, MAT, cf.Supports(rollers=(("left", 0),), points=(((0, -15), (1,)),)))
+    prob.solve(cf.Loads(sigma0=uniaxial()))
+    K = analytic.griffith_tada(SIGMA, A, 10.0)
+    (tip,) = cf.tips(geo)
+    for r in cf.InteractionIntegral(prob).evaluate(tip, cf.default_radii(tip)):
+        assert r.KI / K == pytest.approx(1.0, abs=1e-3), r
+        assert abs(r.KII) / K < 1e-3
+    op = cf.opening(prob, 0)
+    assert op.normal[0] > 0 and op.normal[-1] == 0.0  # open mouth, sealed tip
+
+
+def test_pressurised_hole():
+    """Hole of radius 1 m under pressure p in a 200 m traction-free square (6-node
+    cells): the wall moves out by u_r = pR/(2μ) (Lamé, infinite plate; the finite
+    plate changes it by (R/W)² ~ 1e-4)."""
+    geo = cf.Geometry((-100, -100, 100, 100), holes=[cf.Hole((0.0, 0.0), 1.0)])
+    cm = cf.build_mesh(geo, cf.MeshSizes(h=25.0, h_tip=25.0, h_line=0.05, grading=0.25))
+    assert cm.mesh.geometry.cmaps[0].degree == 2
+    prob = cf.ElasticProblem(cm, MAT, cf.Supports(points=(((-100, -100), (0, 1)), ((100, -100), (1,)))))
+    u = prob.solve(cf.Loads(hole_pressure=(P,)))
+    wall = fem.locate_dofs_topological(prob.V, 1, cm.facet_tags.find(cm.tags["hole0"]))
+    wall = wall[wall < prob.V.dofmap.index_map.size_local]
+    x = np.concatenate(cm.mesh.comm.allgather(prob.V.tabulate_dof_coordinates()[wall, :2]))
+    uw = np.concatenate(cm.mesh.comm.allgather(u.x.array.reshape(-1, 2)[wall]))
+    uw -= uw.mean(axis=0)  # the supports hold a corner, not the centre: remove the rigid shift
+    ur = np.einsum("ij,ij->i", uw, x) / np.linalg.norm(x, axis=1)
+    assert len(ur) > 100
+    assert np.abs(ur / (P * 1.0 / (2 * MAT.shear_modulus)) - 1).max() < 1e-3
+
+
 def test_refinement_decreases_the_error():
     """Sneddon on the f = 4 mesh (248 cells) refined 0, 1, 2 times (nested): the errors
     of K_I, J and the opening at the centre decrease at each refinement."""
@@ -183,9 +223,10 @@ def test_material_and_loads_update_without_new_forms(sneddon):
 
 
 def _copies(cm, point) -> int:
-    """Mesh nodes at ``point`` (serial mesh)."""
-    x = cm.mesh.geometry.x[:, :2]
-    return int(np.sum(np.linalg.norm(x - point, axis=1) < 1e-9))
+    """Mesh nodes at ``point`` (owned nodes, summed over the ranks)."""
+    geometry = cm.mesh.geometry
+    x = geometry.x[: geometry.index_map().size_local, :2]
+    return cm.mesh.comm.allreduce(int(np.sum(np.linalg.norm(x - point, axis=1) < 1e-9)))
 
 
 def test_slit_topology():
@@ -206,7 +247,7 @@ def test_slit_topology():
     expected = {(-1.0, 0.0): 1, (1.5, 0.0): 1, (0.3, 1.0): 1, (0.0, 0.0): 3, (1.0, 0.0): 4,
                 (-2.0, 1.0): 2, (-1.2, 1.2): 2, (0.0, -0.9): 2, (0.8, -1.3): 2, (1.1, -1.5): 2}
     assert {p: _copies(cm, p) for p in expected} == expected
-    values = set(np.unique(cm.facet_tags.values))
+    values = set(np.concatenate(cm.mesh.comm.allgather(cm.facet_tags.values)).tolist())
     assert {cf.face_tag(k, s) for k in range(6) for s in (1, -1)} <= values
     assert {cm.tags[n] for n in (*cf.SIDES, "hole0")} <= values
 
@@ -230,6 +271,7 @@ def test_a_torn_slit_is_refused(monkeypatch):
     ([[(-1, 0), (1, 0), (1, 1), (0, -1)]], "crosses itself"),
     ([[(-1, 0), (1, 0)], [(0, 0), (0.5, 0)]], "overlap"),
     ([[(-1, 0), (3, 0)]], "outside"),
+    ([[(0, 0), (0, 1.5)], [(0, 1), (1, 1), (1, 0), (-1, 0)]], "end on each other"),
 ])
 def test_invalid_geometries(points, message):
     with pytest.raises(ValueError, match=message):
