@@ -771,9 +771,12 @@ class InteractionIntegral:
         K = E' I / 2,       J = ∫_A (σ_ij u_i,1 − W δ_1j) q,_j dA − ∫_{Γ±} t·u_,1 q dΓ,
 
     t = −p n the traction of the pressurised faces (the auxiliary fields are traction free
-    there). The faces inside the disk must be straight and no other crack, hole or side
-    may reach it: R < ``Tip.r_max``. Positive K_II: the +x₂ face slides towards +x₁
-    relative to the other (pure mode II kinks by −70.5°)."""
+    there; the face term of I is integrated in closed form, ``_face_term``, that of J by
+    quadrature). The area terms use ``quadrature_degree`` on the cells meeting the disk.
+    The faces inside the disk must be straight and no other crack, hole or side may
+    reach it: R < ``Tip.r_max``. Positive K_II: the +x₂ face slides towards +x₁ relative
+    to the other (pure mode II kinks by −70.5°). Tip, direction, radius and mode are
+    ``fem.Constant``s: the forms, built per tip for the cells of its disk, compile once."""
 
     def __init__(self, problem: ElasticProblem, quadrature_degree: int = 8):
         self.problem = problem
@@ -817,6 +820,7 @@ class InteractionIntegral:
         return ufl.conditional(ufl.lt(rr, 1.0), (1 - rr) ** 2, 0.0)
 
     def _forms(self, tip: Tip, cells: np.ndarray):
+        """Forms of I (area terms) and J (area and face terms) over ``cells``."""
         p, cm = self.problem, self.problem.cm
         msh = cm.mesh
         u = p.u
