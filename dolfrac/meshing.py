@@ -2,21 +2,24 @@
 
 The mesh is generated on rank 0 only and distributed over ``comm`` with shared-facet
 ghosting (so interior-facet integrals work in parallel). Lengths are in metres.
+
+:func:`estimate_cells` predicts the number of triangles of a generator's mesh without
+gmsh (case validation refuses huge meshes with it). gmsh, DOLFINx and MPI are imported
+by :func:`build` only, so that importing this module for the estimate stays light.
 """
 
+from __future__ import annotations
+
+import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
-import gmsh
-import dolfinx.io.gmsh
-import dolfinx.mesh
-from mpi4py import MPI
+if TYPE_CHECKING:
+    import dolfinx.mesh
+    from mpi4py import MPI
 
-from meshes import generators
-
-GENERATORS = {
-    name: getattr(generators, name)
-    for name in ("plate", "plate_with_hole", "panel", "base_case", "two_stage", "frictional_plate")
-}
+GENERATORS = ("plate", "plate_with_hole", "panel", "base_case", "two_stage", "frictional_plate")
+DEFAULT_MAX_CELLS = 2_000_000  # case validation refuses larger meshes unless [mesh] max_cells
 
 _ROOT = 0
 
@@ -42,18 +45,26 @@ class MeshData:
 
 def _run_generator(generator, params):
     """Run a generator in the current gmsh session; return (info, exception)."""
+    from meshes import generators
+
     try:
-        return GENERATORS[generator](**params), None
+        return getattr(generators, generator)(**params), None
     except Exception as exc:  # re-raised on every rank by build()
         return None, exc
 
 
-def build(generator: str, comm: MPI.Comm = MPI.COMM_WORLD, **params) -> MeshData:
-    """Generate mesh ``generator`` (a key of GENERATORS) with ``params`` on rank 0 of
-    ``comm`` and return it distributed over ``comm``.
+def build(generator: str, comm: MPI.Comm | None = None, **params) -> MeshData:
+    """Generate mesh ``generator`` (one of GENERATORS) with ``params`` on rank 0 of
+    ``comm`` (default: COMM_WORLD) and return it distributed over ``comm``.
 
     Raises ValueError for an unknown generator or bad parameters (on all ranks).
     """
+    import dolfinx.io.gmsh
+    import dolfinx.mesh
+    import gmsh
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD if comm is None else comm
     if generator not in GENERATORS:
         raise ValueError(f"generator: unknown generator {generator!r}; "
                          f"choose one of {sorted(GENERATORS)}")
@@ -87,3 +98,87 @@ def build(generator: str, comm: MPI.Comm = MPI.COMM_WORLD, **params) -> MeshData
     return MeshData(mesh=data.mesh, cell_tags=data.cell_tags, facet_tags=data.facet_tags,
                     boundary_ids=boundary_ids, bounds=tuple(float(b) for b in info["bounds"]),
                     holes=list(info["holes"]), info=extras)
+
+
+# -- cell-count estimate (no gmsh) -------------------------------------------------------
+
+_TRIANGLE = math.sqrt(3.0) / 4.0  # area of the equilateral triangle of unit side
+
+# Defaults and built-in refinements of the generators in meshes/generators.py (a test
+# keeps the defaults in sync with their signatures).
+GENERATOR_DEFAULTS = {
+    "plate": {"center": (0.0, 0.0), "refine": None},
+    "plate_with_hole": {"hole_center": (0.0, 0.0), "hole_radius": 0.1, "h_hole": None, "refine": None},
+    "panel": {"h": 0.078, "h_crack": None, "crack_band": 0.3},
+    "base_case": {"h": 0.2, "h_hole": 0.02, "h_path": 0.04, "path_band": 0.5, "h_cavity": 0.05,
+                  "cavity_band": 0.5},
+    "two_stage": {"h": 2.5, "h_zone": 0.8, "zone": (-15.0, -25.0, 15.0, 25.0), "zone_band": 10.0},
+    "frictional_plate": {"h": 0.65, "refine": None},
+}
+
+
+def _as_plate(generator: str, params: dict) -> tuple[float, float, float, list]:
+    """What ``generator`` meshes with ``params``, as a plate: width, height, h and the
+    refinement specs (a meshed wellbore's wall is a ``{"wall": radius}`` spec)."""
+    p = GENERATOR_DEFAULTS[generator] | dict(params)
+    if generator in ("plate", "frictional_plate"):
+        width, height = (20.0, 20.0) if generator == "frictional_plate" else (p["width"], p["height"])
+        return width, height, p["h"], list(p["refine"] or [])
+    if generator == "plate_with_hole":
+        r = p["hole_radius"]
+        h_hole = min(p["h"], 2 * math.pi * r / 32) if p["h_hole"] is None else p["h_hole"]
+        wall = {"wall": r, "h": h_hole, "width": 10 * r}
+        return p["width"], p["height"], p["h"], [wall, *(p["refine"] or [])]
+    if generator == "panel":
+        crack = {"segment": [[0.0, 1.5], [2.2, 1.6]], "h": p["h_crack"], "width": p["crack_band"]}
+        return 3.0, 3.0, p["h"], [] if p["h_crack"] is None else [crack]
+    if generator == "base_case":
+        return 10.0, 5.0, p["h"], [
+            {"wall": 0.1, "h": p["h_hole"], "width": 1.0},
+            {"segment": [[-2.5, 0.0], [4.0, 0.0]], "h": p["h_path"], "width": p["path_band"]},
+            {"disk": [[1.25, -0.25], 0.5], "h": p["h_cavity"], "width": p["cavity_band"]}]
+    return 100.0, 100.0, p["h"], [{"box": list(p["zone"]), "h": p["h_zone"], "width": p["zone_band"]}]
+
+
+def _extra(spec: dict, h: float) -> float:
+    """Extra triangles (times the triangle-area constant) of one refinement spec over the
+    uniform size ``h``: its fine size over its area, and the size growing linearly back
+    to ``h`` over ``width`` (a band along its outline, a disk around its corners/ends)."""
+    hf, width = float(spec["h"]), float(spec.get("width", h))
+    if hf >= h:
+        return 0.0
+    band = width * (h - hf) / hf / h / h  # per unit length of outline, one side
+    corners = math.pi * width * width * (2 * (math.log(h / hf) + hf / h - 1) / (h - hf) / (h - hf)
+                                         - 1 / h / h)
+    if "segment" in spec:
+        (x0, y0), (x1, y1) = spec["segment"]
+        return 2 * math.hypot(x1 - x0, y1 - y0) * band + corners
+    if "wall" in spec:  # a meshed hole: the transition outside its wall only
+        return 2 * math.pi * float(spec["wall"]) * band + corners
+    if "disk" in spec:
+        r = float(spec["disk"][1])
+        return math.pi * (r / hf * (r / hf) - r / h * (r / h)) + 2 * math.pi * r * band + corners
+    if "ring" in spec:  # the transition on both sides of the circle
+        return 4 * math.pi * float(spec["ring"][1]) * band + corners
+    x0, y0, x1, y1 = spec["box"]
+    inside = (x1 - x0) / hf * (y1 - y0) / hf - (x1 - x0) / h * (y1 - y0) / h
+    return inside + 2 * ((x1 - x0) + (y1 - y0)) * band + corners
+
+
+def estimate_cells(generator: str, params: dict) -> int:
+    """Estimated number of triangles of ``generator``'s mesh with ``params`` (valid, as
+    case validation checks them), without gmsh: the domain at the uniform size ``h``
+    (h²·√3/4 per triangle), plus each refinement (and a meshed wellbore's wall) at its
+    fine size over its area and its linear transition, each at most the whole domain at
+    the fine size (overlapping refinements are counted twice). Within 5 % of gmsh's
+    counts for the generators' defaults, 15 % for the refined meshes of the tests."""
+    width, height, h, specs = _as_plate(generator, params)
+    h, area = float(h), float(width) * float(height)
+    total = area / h / h
+    for spec in specs:
+        hf = float(spec["h"])
+        cap = area * (1 / hf / hf - 1 / h / h) if hf < h else 0.0
+        extra = _extra(spec, h)
+        total += extra if extra <= cap else cap  # (also when extra is nan)
+    cells = total / _TRIANGLE
+    return int(cells) if cells < 1e18 else 10**18  # (also when cells is nan)
