@@ -15,18 +15,27 @@ Public API::
 
 Any problem raises :class:`CaseError` (a ``ValueError``) whose message has one
 ``dotted.path: message`` line per problem, e.g. ``material.E: must be > 0 (got -3e9)``.
-Only the standard library and pydantic are imported here (no gmsh, no DOLFINx).
+Only the standard library, numpy, pydantic and :func:`dolfrac.meshing.estimate_cells`
+(pure Python) are imported here (no gmsh, no DOLFINx).
+
+Besides the case file itself this module checks what a run is given with it: a saved
+step to restart from (:func:`read_state`, :func:`validate_state`) and PETSc options from
+the command line (:func:`parse_petsc_args`, :func:`with_petsc_options`).
 """
 
 import difflib
+import json
 import math
+import os
 import re
+import stat
 import tomllib
 from collections.abc import Mapping
 from decimal import Decimal
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal, get_args
 
+import numpy as np
 from pydantic import (
     AfterValidator,
     BaseModel,
@@ -40,6 +49,8 @@ from pydantic import (
     ValidationError,
     model_validator,
 )
+
+from dolfrac.meshing import DEFAULT_MAX_CELLS, estimate_cells
 
 __all__ = [
     "BOUNDARIES",
@@ -59,9 +70,26 @@ __all__ = [
     "Propagation",
     "Solver",
     "Traction",
+    "crossing_cracks",
     "load_case",
     "parse_case",
+    "parse_petsc_args",
+    "read_state",
+    "validate_state",
+    "with_petsc_options",
 ]
+
+# Limits on what a case file (or a restart state) may ask for.
+MAX_CASE_BYTES = 1 << 20  # a case file is a short text: at most 1 MiB
+MAX_STATE_BYTES = 64 << 20  # a restart state holds the grown cracks: at most 64 MiB
+MAX_NESTING = 32  # tables/arrays nested deeper than this are refused (a real case has 6)
+MAX_CRACK_POINTS = 10_000  # points per crack polyline, and of all cracks together
+MAX_ISSUES_SHOWN = 50  # lines of a CaseError message (all are kept in ``issues``)
+
+# What a restart state (driver.save_geometry) must hold; extra keys are allowed.
+STATE_KEYS = ("step", "cracks", "penetrated")
+STATE_CRACK_KEYS = ("points", "tip_start", "tip_end", "kind", "state")
+TIP_STATES = ("active", "none", "penetrated", "left-domain")
 
 GeneratorName = Literal["plate", "plate_with_hole", "panel", "base_case", "two_stage",
                         "frictional_plate"]
@@ -103,19 +131,26 @@ _ALIAS_OF: dict[str, tuple[str, str]] = {}
 
 # ----------------------------------------------------------------------------- errors
 class CaseError(ValueError):
-    """An invalid case file or dict.
+    """An invalid case file or dict (or restart state: ``what``).
 
     ``issues`` is a list of ``(dotted_path, message)``; ``str(err)`` has one
-    ``path: message`` line per issue, after a header naming the ``source``.
+    ``path: message`` line per issue (the first ``MAX_ISSUES_SHOWN``), after a header
+    naming the ``source``; a single issue without a path is one line.
     """
 
-    def __init__(self, issues, source="<dict>"):
+    def __init__(self, issues, source="<dict>", what="case"):
         if isinstance(issues, str):
             issues = [("", issues)]
         self.issues = list(issues)
         self.source = str(source)
-        lines = [f"{p}: {m}" if p else m for p, m in self.issues]
-        super().__init__(f"invalid case {self.source}:\n" + "\n".join("  " + s for s in lines))
+        header = f"invalid {what} {self.source}"
+        if len(self.issues) == 1 and not self.issues[0][0]:
+            super().__init__(f"{header}: {self.issues[0][1]}")
+            return
+        lines = [f"{p}: {m}" if p else m for p, m in self.issues[:MAX_ISSUES_SHOWN]]
+        if len(self.issues) > MAX_ISSUES_SHOWN:
+            lines.append(f"... and {len(self.issues) - MAX_ISSUES_SHOWN} more problems")
+        super().__init__(f"{header}:\n" + "\n".join("  " + s for s in lines))
 
 
 class _Issues(ValueError):
@@ -126,11 +161,21 @@ class _Issues(ValueError):
         super().__init__("; ".join(m for _, m in self.items))
 
 
+def _finite(x) -> bool:
+    """``x`` (a number) is finite; an integer too large for a float is not."""
+    try:
+        return math.isfinite(x)
+    except OverflowError:
+        return False
+
+
 def _fmt(x) -> str:
     """Short, exact-looking number: -3e9, 0.5, 12, 1.5e-05."""
     if isinstance(x, bool) or not isinstance(x, (int, float)):
         return repr(x)
     if isinstance(x, int):
+        if not _finite(x):
+            return f"an integer of about {int(x.bit_length() * math.log10(2))} digits"
         return str(x) if abs(x) < 10**6 else _fmt(float(x))
     if not math.isfinite(x):
         return repr(x)
@@ -149,16 +194,24 @@ def _fmt(x) -> str:
     return f"{mantissa}e{int(exponent)}"
 
 
+def _short(s: str, n: int = 60) -> str:
+    """repr of a string, cut to about ``n`` characters."""
+    return repr(s) if len(s) <= n else f"{s[:n]!r}... ({len(s)} characters)"
+
+
 def _show(v) -> str:
-    """A value as the user wrote it, for 'got ...' parts of messages."""
+    """A value as the user wrote it, for 'got ...' parts of messages (long ones cut)."""
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_show(c) for c in v) + "]"
+        shown = ", ".join(_show(c) for c in v[:8])
+        return "[" + shown + (f", ... ({len(v)} items)" if len(v) > 8 else "") + "]"
     if isinstance(v, Mapping):
         return "a table"
     if isinstance(v, (int, float)) and not isinstance(v, bool):
         return _fmt(v)
     if isinstance(v, bool):
         return "true" if v else "false"
+    if isinstance(v, str):
+        return _short(v)
     return repr(v)
 
 
@@ -181,7 +234,7 @@ def _path(loc) -> str:
 
 
 def _unknown_key(key, allowed) -> str:
-    msg = f"unknown key {key!r}"
+    msg = f"unknown key {_short(str(key))}"
     close = difflib.get_close_matches(str(key), allowed, n=1, cutoff=0.6)
     if close:
         return msg + f" (did you mean {close[0]!r}?)"
@@ -237,6 +290,9 @@ def _convert(exc: ValidationError) -> list[tuple[str, str]]:
                    f"(got {ctx.get('actual_length')})")
         elif kind == "too_short":
             msg = f"must have at least {ctx.get('min_length')} items (got {ctx.get('actual_length')})"
+        elif kind == "too_long" and loc and loc[-1] == "points":
+            msg = (f"a crack may have at most {ctx.get('max_length')} points "
+                   f"(got {ctx.get('actual_length')})")
         elif kind == "too_long":
             msg = f"must have at most {ctx.get('max_length')} items (got {ctx.get('actual_length')})"
         elif kind in ("tuple_type", "list_type") and isinstance(value, Mapping) and len(loc) == 1:
@@ -259,10 +315,15 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def _is_real(v) -> bool:
+    """A finite number (an integer too large for a float is not)."""
+    return _is_number(v) and _finite(v)
+
+
 def _pair_validator(what: str):
     def check(v):
         if isinstance(v, (list, tuple)) and len(v) == 2 and all(_is_number(c) for c in v):
-            if not all(math.isfinite(c) for c in v):
+            if not all(_finite(c) for c in v):
                 raise ValueError(f"must be finite (got {_show(v)})")
             return (float(v[0]), float(v[1]))
         raise ValueError(f"must be {what} (got {_show(v)})")
@@ -339,7 +400,7 @@ _NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
 def _check_name(name: str) -> str:
     if not _NAME_RE.fullmatch(name) or len(name) > 100:
         raise ValueError(f"must be a simple name of letters, digits, '.', '_' or '-' "
-                         f"(it names the output folder results/<name>; got {name!r})")
+                         f"(it names the output folder results/<name>; got {_short(name)})")
     return name
 
 
@@ -361,11 +422,11 @@ def _check_refine(spec, loc) -> list:
     if len(shapes) != 1:
         issues.append((loc, "needs exactly one of 'segment', 'disk', 'ring' or 'box'"))
     h = spec.get("h")
-    if not (_is_number(h) and h > 0):
-        issues.append((loc + ("h",), f"must be a number > 0 (m) (got {_show(h)})"
+    if not (_is_real(h) and h > 0):
+        issues.append((loc + ("h",), f"must be a finite number > 0 (m) (got {_show(h)})"
                        if "h" in spec else "required (the fine element size, m)"))
-    if "width" in spec and not (_is_number(spec["width"]) and spec["width"] > 0):
-        issues.append((loc + ("width",), f"must be > 0 (got {_show(spec['width'])})"))
+    if "width" in spec and not (_is_real(spec["width"]) and spec["width"] > 0):
+        issues.append((loc + ("width",), f"must be a finite number > 0 (m) (got {_show(spec['width'])})"))
     elif "width" not in spec and shapes and shapes[0] in ("segment", "disk", "ring"):
         issues.append((loc + ("width",), "required for a 'segment', 'disk' or 'ring' refinement "
                                          "(transition distance, m)"))
@@ -373,16 +434,16 @@ def _check_refine(spec, loc) -> list:
         shape, value = shapes[0], spec[shapes[0]]
         if shape == "segment":
             ok = (isinstance(value, list) and len(value) == 2
-                  and all(isinstance(p, list) and len(p) == 2 and all(map(_is_number, p))
+                  and all(isinstance(p, list) and len(p) == 2 and all(map(_is_real, p))
                           for p in value))
             what = "[[x0, y0], [x1, y1]]"
         elif shape in ("disk", "ring"):
             ok = (isinstance(value, list) and len(value) == 2 and isinstance(value[0], list)
-                  and len(value[0]) == 2 and all(map(_is_number, value[0]))
-                  and _is_number(value[1]) and value[1] > 0)
+                  and len(value[0]) == 2 and all(map(_is_real, value[0]))
+                  and _is_real(value[1]) and value[1] > 0)
             what = "[[cx, cy], radius > 0]"
         else:
-            ok = (isinstance(value, list) and len(value) == 4 and all(map(_is_number, value))
+            ok = (isinstance(value, list) and len(value) == 4 and all(map(_is_real, value))
                   and value[0] < value[2] and value[1] < value[3])
             what = "[xmin, ymin, xmax, ymax] with xmin < xmax, ymin < ymax"
         if not ok:
@@ -401,10 +462,14 @@ def _is_toml_value(v) -> bool:
 
 
 class Mesh(_Section):
-    """``[mesh]``: a generator of meshes/generators.py and its keyword ``params`` (m)."""
+    """``[mesh]``: a generator of meshes/generators.py and its keyword ``params`` (m).
+
+    ``max_cells``: the largest mesh the case may ask for (estimated before meshing by
+    :func:`dolfrac.meshing.estimate_cells`)."""
 
     generator: GeneratorName
     params: dict[str, Any] = Field(default_factory=dict)
+    max_cells: Annotated[StrictInt, Field(gt=0)] = DEFAULT_MAX_CELLS
 
     @model_validator(mode="after")
     def _check_params(self):
@@ -414,7 +479,7 @@ class Mesh(_Section):
             loc = ("params", key)
             if key not in allowed:
                 msg = _unknown_key(key, list(allowed)).replace(
-                    f"unknown key {key!r}", f"unknown parameter {key!r} for generator "
+                    f"unknown key {_short(key)}", f"unknown parameter {_short(key)} for generator "
                                             f"{self.generator!r}", 1)
                 issues.append((loc, msg))
             elif not _is_toml_value(value):
@@ -422,14 +487,14 @@ class Mesh(_Section):
             elif key in _POSITIVE_PARAMS:
                 if not _is_number(value):
                     issues.append((loc, f"must be a number (got {_show(value)})"))
-                elif not (math.isfinite(value) and value > 0):
+                elif not (_finite(value) and value > 0):
                     issues.append((loc, f"must be > 0 (got {_show(value)})"))
             elif key in _POINT_PARAMS:
                 if not (isinstance(value, list) and len(value) == 2
-                        and all(_is_number(c) and math.isfinite(c) for c in value)):
+                        and all(map(_is_real, value))):
                     issues.append((loc, f"must be a point [x, y] (got {_show(value)})"))
             elif key in _BOX_PARAMS:
-                if not (isinstance(value, list) and len(value) == 4 and all(map(_is_number, value))
+                if not (isinstance(value, list) and len(value) == 4 and all(map(_is_real, value))
                         and value[0] < value[2] and value[1] < value[3]):
                     issues.append((loc, f"must be [xmin, ymin, xmax, ymax] with xmin < xmax and "
                                         f"ymin < ymax (got {_show(value)})"))
@@ -450,9 +515,19 @@ class Mesh(_Section):
                 issues.append((("params", "hole_center"),
                                f"the hole (centre {_pt((cx, cy))}, radius {_fmt(r)}) is not "
                                f"strictly inside the domain {_dom(self.bounds())}"))
+        if not issues:
+            issues += self._size_issues()
         if issues:
             raise _Issues(issues)
         return self
+
+    def _size_issues(self) -> list:
+        cells = estimate_cells(self.generator, self.params)
+        if cells <= self.max_cells:
+            return []
+        return [((), f"the mesh would have about {_fmt(float(f'{cells:.2g}'))} cells (estimated from the "
+                     f"sizes in mesh.params), more than max_cells = {self.max_cells}; use larger "
+                     f"sizes, or raise the limit with `max_cells = N` in [mesh]")]
 
     def bounds(self) -> tuple[float, float, float, float]:
         """(xmin, ymin, xmax, ymax) of the rectangle the generator meshes (m)."""
@@ -545,7 +620,7 @@ class Crack(_Section):
                  "cf_MPa": ("cf", "1e6", "MPa", "Pa"),
                  "kN_GPa_per_m": ("kN", "1e9", "GPa/m", "Pa/m"),
                  "kT_GPa_per_m": ("kT", "1e9", "GPa/m", "Pa/m")}
-    points: Annotated[tuple[Point, ...], Field(min_length=2)]
+    points: Annotated[tuple[Point, ...], Field(min_length=2, max_length=MAX_CRACK_POINTS)]
     kind: Literal["HF", "NF"] = "HF"
     pressure: Num = 0.0
     phi_f_deg: Annotated[Num, Field(ge=0, lt=90)] | None = None
@@ -646,32 +721,81 @@ class Propagation(_Section):
 
 _PREFIX_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 _OPTION_RE = re.compile(r"[A-Za-z0-9_]+")
+# PETSc options (full name, prefix included) whose value is a viewer: where to print.
+_VIEWER_OPTION_RE = re.compile(r"(^|_)view($|_)|monitor|_reason$|viewer|^log_")
+# ... and options whose value is a file or folder name.
+_PATH_OPTION_RE = re.compile(r"(file|filename|dir|dirname|directory)$")
+_VIEWER_RULE = ("PETSc viewers and monitors may only print to the terminal (true, \"\", "
+                "\"::ascii_info_detail\") or draw: dolfrac writes files only into the output folder")
+
+
+def _viewer_problem(value) -> str | None:
+    """Why the viewer option value ``value`` would write a file (or is not a viewer), or
+    None if each of its comma-separated viewers prints to the terminal or draws."""
+    if value is False:
+        return "false does not turn a PETSc viewer off (leave the option out)"
+    for viewer in str(value).split(","):
+        kind, name = (viewer.split(":") + ["", ""])[:2]
+        if kind in ("", "ascii") and name in ("", "stdout", "stderr"):
+            continue
+        if kind == "draw" and name in ("", "x", "null"):
+            continue
+        if name:
+            return f"{_short(str(value))} writes to the file {_short(name)}"
+        return f"{_short(str(value))} is not the terminal or a draw window"
+    return None
+
+
+def _petsc_option_issues(key: str, value, prefix: str) -> list:
+    """Problems of one PETSc option (name without '-', set under ``prefix``)."""
+    issues = []
+    if key.startswith("-"):
+        issues.append(f"write the option without the leading '-' ({_short(key.lstrip('-'))})")
+    elif not _OPTION_RE.fullmatch(key):
+        issues.append("must be a PETSc option name (letters, digits, '_'); "
+                      "write dotted names flat, e.g. snes_rtol")
+    if not isinstance(value, (str, bool, int, float)):
+        return issues + [f"must be a string, number or boolean (got {_show(value)})"]
+    if isinstance(value, float) and not math.isfinite(value):
+        return issues + [f"must be finite (got {value!r})"]
+    name = prefix + key
+    if _PATH_OPTION_RE.search(name):
+        issues.append("names a file or folder: dolfrac writes files only into the output "
+                      "folder, and reads no PETSc options file")
+    elif _VIEWER_OPTION_RE.search(name) and (problem := _viewer_problem(value)):
+        issues.append(f"{problem}; {_VIEWER_RULE}")
+    return issues
 
 
 class Solver(_Section):
-    """``[solver]``: PETSc options (set under ``prefix``) for dolfrac's solvers."""
+    """``[solver]``: PETSc options (set under ``prefix``) for dolfrac's solvers.
+
+    A viewer or monitor option (``*_view``, ``*_view_*``, ``*monitor*``, ``*_reason``,
+    ``log_*``, ``*viewer*``) may only print to the terminal or draw; ``true`` is stored
+    as ``""`` (PETSc reads a bare option as "to the terminal", ``true`` as a viewer
+    type). Options naming a file or folder (``*file``, ``*dir``, ...) are refused."""
 
     petsc_options: dict[str, Any] = Field(default_factory=dict)
     prefix: StrictStr = "dolfrac_"
+
+    @classmethod
+    def _defaults(cls, data):
+        prefix, options = data.get("prefix", "dolfrac_"), data.get("petsc_options")
+        if isinstance(prefix, str) and isinstance(options, Mapping):
+            data["petsc_options"] = {
+                k: "" if v is True and _VIEWER_OPTION_RE.search(prefix + str(k)) else v
+                for k, v in options.items()}
+        return data
 
     @model_validator(mode="after")
     def _check(self):
         issues = []
         if not _PREFIX_RE.fullmatch(self.prefix):
             issues.append((("prefix",), f"must be letters, digits and '_', starting with a "
-                                        f"letter (got {self.prefix!r})"))
+                                        f"letter (got {_short(self.prefix)})"))
         for key, value in self.petsc_options.items():
-            loc = ("petsc_options", key)
-            if key.startswith("-"):
-                issues.append((loc, f"write the option without the leading '-' "
-                                    f"({key.lstrip('-')!r})"))
-            elif not _OPTION_RE.fullmatch(key):
-                issues.append((loc, "must be a PETSc option name (letters, digits, '_'); "
-                                    "write dotted names flat, e.g. snes_rtol"))
-            if not isinstance(value, (str, bool, int, float)):
-                issues.append((loc, f"must be a string, number or boolean (got {_show(value)})"))
-            elif isinstance(value, float) and not math.isfinite(value):
-                issues.append((loc, f"must be finite (got {value!r})"))
+            issues += [(("petsc_options", key), msg)
+                       for msg in _petsc_option_issues(key, value, self.prefix)]
         if issues:
             raise _Issues(issues)
         return self
@@ -702,7 +826,7 @@ def _inside_ellipse(cav: Cavity, p) -> bool:
     dx, dy = p[0] - cx, p[1] - cy
     x = math.cos(t) * dx + math.sin(t) * dy
     y = -math.sin(t) * dx + math.cos(t) * dy
-    return (x / a) ** 2 + (y / b) ** 2 <= 1.0 + 1e-12
+    return (x / a) * (x / a) + (y / b) * (y / b) <= 1.0 + 1e-12
 
 
 def _on_ellipse(cav: Cavity, p) -> bool:
@@ -712,7 +836,7 @@ def _on_ellipse(cav: Cavity, p) -> bool:
     dx, dy = p[0] - cx, p[1] - cy
     x = math.cos(t) * dx + math.sin(t) * dy
     y = -math.sin(t) * dx + math.cos(t) * dy
-    return abs((x / a) ** 2 + (y / b) ** 2 - 1.0) <= 1e-12
+    return abs((x / a) * (x / a) + (y / b) * (y / b) - 1.0) <= 1e-12
 
 
 def _half_extents(cav: Cavity) -> tuple[float, float]:
@@ -755,6 +879,126 @@ def _segment_enters(p, q, bounds, tol) -> bool:
         ta, tb = (lo - v) / d, (hi - v) / d
         t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
     return t1 > t0
+
+
+class _Domain:
+    """The meshed rectangle and its wellbore hole, with the tolerance of the point checks
+    (1e-12 of the domain size)."""
+
+    def __init__(self, bounds, hole):
+        self.bounds, self.hole = bounds, hole
+        x0, y0, x1, y1 = bounds
+        self.width, self.height = x1 - x0, y1 - y0
+        self.tol = 1e-12 * max(self.width, self.height)
+        self.text = _dom(bounds)
+
+    def strictly_inside(self, p) -> bool:
+        x0, y0, x1, y1 = self.bounds
+        t = self.tol
+        return x0 + t < p[0] < x1 - t and y0 + t < p[1] < y1 - t
+
+    def in_closed(self, p) -> bool:
+        x0, y0, x1, y1 = self.bounds
+        t = self.tol
+        return x0 - t <= p[0] <= x1 + t and y0 - t <= p[1] <= y1 + t
+
+    def near(self, p) -> bool:
+        """Within half the domain's width (x) and height (y) of it: an edge-crack end."""
+        x0, y0, x1, y1 = self.bounds
+        dx, dy = 0.5 * self.width + self.tol, 0.5 * self.height + self.tol
+        return x0 - dx <= p[0] <= x1 + dx and y0 - dy <= p[1] <= y1 + dy
+
+    def in_hole(self, p) -> bool:
+        return self.hole is not None and math.dist(p, self.hole[0]) < self.hole[1] - self.tol
+
+    def hole_text(self) -> str:
+        (c, r) = self.hole
+        return f"the wellbore hole (centre {_pt(c)}, radius {_fmt(r)})"
+
+
+def _crack_point_issues(domain: _Domain, points, loc) -> list:
+    """Interior points strictly inside the domain and outside the wellbore hole; end points
+    within half the domain size of it (edge-crack mouths); every segment enters the domain."""
+    issues, n = [], len(points)
+    for j, p in enumerate(points):
+        where = loc + (j,)
+        if j in (0, n - 1):
+            if not domain.near(p):
+                issues.append((where, f"end point {_pt(p)} lies too far outside the domain "
+                                      f"{domain.text} (an edge-crack end may lie on or outside the "
+                                      f"boundary by at most half the domain size)"))
+        elif not domain.strictly_inside(p):
+            side = "on the boundary of" if domain.in_closed(p) else "outside"
+            issues.append((where, f"point {_pt(p)} lies {side} the domain {domain.text} "
+                                  f"(only an end point of an edge crack may)"))
+        elif domain.in_hole(p):
+            issues.append((where, f"point {_pt(p)} lies inside {domain.hole_text()}; only an end "
+                                  f"point may (a crack starts at the wellbore wall)"))
+    for j in range(n - 1):
+        if not _segment_enters(points[j], points[j + 1], domain.bounds, domain.tol):
+            issues.append((loc, f"segment {j} ({_pt(points[j])} to {_pt(points[j + 1])}) lies "
+                                f"outside the domain {domain.text}"))
+    return issues
+
+
+_PAIR_BLOCK = 1 << 20  # segment pairs tested at once by _meeting_segments
+
+
+def _point_segment_distance(p, a, b):
+    """Distances (k,) from points p (k, 2) to segments a-b (k, 2), (k, 2)."""
+    d = b - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, d) / np.einsum("ij,ij->i", d, d), 0.0, 1.0)
+    return np.hypot(*(a + t[:, None] * d - p).T)
+
+
+def _meeting_segments(P, Q, tol: float) -> tuple[int, int] | None:
+    """The first pair (segment of polyline P, segment of Q) that cross or come within
+    ``tol`` of each other, or None. Vectorised, in blocks of segment pairs; only pairs
+    whose bounding boxes overlap are tested exactly."""
+    p0, p1, q0, q1 = P[:-1], P[1:], Q[:-1], Q[1:]
+    plo, phi = np.minimum(p0, p1) - tol, np.maximum(p0, p1) + tol
+    qlo, qhi = np.minimum(q0, q1), np.maximum(q0, q1)
+    rows = max(1, _PAIR_BLOCK // len(q0))
+    for start in range(0, len(p0), rows):
+        blk = slice(start, start + rows)
+        boxes = np.all((plo[blk, None] <= qhi[None]) & (qlo[None] <= phi[blk, None]), axis=2)
+        a, b = np.nonzero(boxes)
+        a += start
+        if not len(a):
+            continue
+        A0, A1, B0, B1 = p0[a], p1[a], q0[b], q1[b]
+
+        def side(o, e, x):  # sign of the cross product (e - o) x (x - o)
+            return np.sign((e[:, 0] - o[:, 0]) * (x[:, 1] - o[:, 1])
+                           - (e[:, 1] - o[:, 1]) * (x[:, 0] - o[:, 0]))
+
+        cross = ((side(A0, A1, B0) * side(A0, A1, B1) < 0)
+                 & (side(B0, B1, A0) * side(B0, B1, A1) < 0))
+        near = np.minimum.reduce([_point_segment_distance(B0, A0, A1), _point_segment_distance(B1, A0, A1),
+                                  _point_segment_distance(A0, B0, B1), _point_segment_distance(A1, B0, B1)])
+        hit = np.nonzero(cross | (near <= tol))[0]
+        if len(hit):
+            return int(a[hit[0]]), int(b[hit[0]])
+    return None
+
+
+def crossing_cracks(case) -> list[tuple[int, int, int, int]]:
+    """Pairs of cracks that cross or touch (a segment of one crosses a segment of the
+    other, or comes within the point tolerance of the case checks, e.g. one crack's end
+    on another): ``(i, j, segment of crack i, segment of crack j)`` with i < j, one per
+    pair. Junctions are not supported yet; relax this check where they are."""
+    tol = _Domain(case.domain_bounds(), case.wellbore()).tol
+    polylines = [np.asarray(c.points, dtype=float) for c in case.crack]
+    lo = [p.min(axis=0) - tol for p in polylines]
+    hi = [p.max(axis=0) + tol for p in polylines]
+    out = []
+    for j in range(len(polylines)):
+        for i in range(j):
+            if np.all(lo[i] <= hi[j]) and np.all(lo[j] <= hi[i]):
+                pair = _meeting_segments(polylines[i], polylines[j], tol)
+                if pair is not None:
+                    out.append((i, j, *pair))
+    return out
 
 
 # ------------------------------------------------------------------------------ case
@@ -815,23 +1059,8 @@ class Case(_Section):
         elif kind == "hydraulic" and not any(c.kind == "HF" for c in self.crack):
             issues.append((("crack",), "kind = 'hydraulic' needs at least one crack "
                                        "with kind = 'HF'"))
-        bounds, hole = self.domain_bounds(), self.wellbore()
-        dom = _dom(bounds)
-        x0, y0, x1, y1 = bounds
-        width, height = x1 - x0, y1 - y0
-        tol = 1e-12 * max(width, height)
-
-        def strictly_inside(p):
-            return x0 + tol < p[0] < x1 - tol and y0 + tol < p[1] < y1 - tol
-
-        def in_closed(p):
-            return x0 - tol <= p[0] <= x1 + tol and y0 - tol <= p[1] <= y1 + tol
-
-        def in_hole(p):
-            return hole is not None and math.dist(p, hole[0]) < hole[1] - tol
-
-        hole_txt = (f"the wellbore hole (centre {_pt(hole[0])}, radius {_fmt(hole[1])})"
-                    if hole else "")
+        domain = _Domain(self.domain_bounds(), self.wellbore())
+        hole, dom = domain.hole, domain.text
         # Named boundaries.
         for name, items in (("traction", self.traction), ("bc", self.bc)):
             for i, item in enumerate(items):
@@ -846,38 +1075,27 @@ class Case(_Section):
             first.setdefault(t.boundary, i)
         for i, bc in enumerate(self.bc):
             if bc.point is not None:
-                if not in_closed(bc.point):
+                if not domain.in_closed(bc.point):
                     issues.append((("bc", i, "point"), f"point {_pt(bc.point)} lies outside the "
                                                        f"domain {dom}"))
-                elif in_hole(bc.point) or any(_inside_ellipse(c, bc.point) and not
-                                              _on_ellipse(c, bc.point) for c in self.cavity):
+                elif domain.in_hole(bc.point) or any(_inside_ellipse(c, bc.point) and not
+                                                     _on_ellipse(c, bc.point) for c in self.cavity):
                     issues.append((("bc", i, "point"), f"point {_pt(bc.point)} lies inside a "
                                                        f"hole or cavity"))
-        # Cracks: interior points strictly inside; edge-crack ends within half the domain size.
+        # Cracks: inside the domain (see _crack_point_issues), not too many points, apart.
         for k, crack in enumerate(self.crack):
-            n = len(crack.points)
-            for j, p in enumerate(crack.points):
-                loc = ("crack", k, "points", j)
-                end = j in (0, n - 1)
-                if end:
-                    if not (x0 - 0.5 * width - tol <= p[0] <= x1 + 0.5 * width + tol
-                            and y0 - 0.5 * height - tol <= p[1] <= y1 + 0.5 * height + tol):
-                        issues.append((loc, f"end point {_pt(p)} lies too far outside the domain "
-                                            f"{dom} (an edge-crack end may lie on or outside the "
-                                            f"boundary by at most half the domain size)"))
-                elif not strictly_inside(p):
-                    where = "on the boundary of" if in_closed(p) else "outside"
-                    issues.append((loc, f"point {_pt(p)} lies {where} the domain {dom} "
-                                        f"(only an end point of an edge crack may)"))
-                elif in_hole(p):
-                    issues.append((loc, f"point {_pt(p)} lies inside {hole_txt}; only an end "
-                                        f"point may (a crack starts at the wellbore wall)"))
-            for j in range(n - 1):
-                if not _segment_enters(crack.points[j], crack.points[j + 1], bounds, tol):
-                    issues.append((("crack", k, "points"),
-                                   f"segment {j} ({_pt(crack.points[j])} to "
-                                   f"{_pt(crack.points[j + 1])}) lies outside the domain {dom}"))
+            issues += _crack_point_issues(domain, crack.points, ("crack", k, "points"))
+        total = sum(len(c.points) for c in self.crack)
+        if total > MAX_CRACK_POINTS:
+            issues.append((("crack",), f"the cracks have {total} points in total; at most "
+                                       f"{MAX_CRACK_POINTS} are allowed"))
+        else:
+            issues += [(("crack", j), f"crosses or touches crack[{i}] (segment {sj} of crack[{j}] "
+                                      f"meets segment {si} of crack[{i}]): crossing cracks and "
+                                      f"junctions are not supported yet")
+                       for i, j, si, sj in crossing_cracks(self)]
         # Cavities: inside the domain, away from the wellbore and from each other.
+        x0, y0, x1, y1 = domain.bounds
         for i, cav in enumerate(self.cavity):
             (cx, cy), (ex, ey) = cav.center, _half_extents(cav)
             if not (x0 < cx - ex and cx + ex < x1 and y0 < cy - ey and cy + ey < y1):
@@ -897,7 +1115,7 @@ class Case(_Section):
                 if _overlaps(cav, self.cavity[j]):
                     issues.append((("cavity", i), f"overlaps cavity[{j}]"))
         if self.fluid is not None and self.fluid.injection_point is not None:
-            if not in_closed(self.fluid.injection_point):
+            if not domain.in_closed(self.fluid.injection_point):
                 issues.append((("fluid", "injection_point"),
                                f"point {_pt(self.fluid.injection_point)} lies outside the "
                                f"domain {dom}"))
@@ -907,28 +1125,232 @@ class Case(_Section):
 
 
 # --------------------------------------------------------------------------------- API
+def _too_deep(data, limit: int = MAX_NESTING) -> tuple | None:
+    """The location of a value nested more than ``limit`` tables/arrays deep in ``data``
+    (iteratively: no recursion, and a self-containing dict or list ends here too)."""
+    stack = [((), data)]
+    while stack:
+        loc, value = stack.pop()
+        if isinstance(value, Mapping):
+            children = ((loc + (str(k),), v) for k, v in value.items())
+        elif isinstance(value, (list, tuple)):
+            children = ((loc + (i,), v) for i, v in enumerate(value))
+        else:
+            continue
+        if len(loc) >= limit:
+            return loc
+        stack.extend(children)
+    return None
+
+
 def parse_case(data: Mapping, source: str = "<dict>") -> Case:
     """Validate a case given as a dict (the parsed TOML); raise CaseError on any problem."""
     if not isinstance(data, Mapping):
         raise CaseError("a case must be a table (dict)", source=source)
+    deep = _too_deep(data)
+    if deep is not None:
+        raise CaseError([(_path(deep), f"nested more than {MAX_NESTING} tables/arrays deep")],
+                        source=source)
     try:
         return Case.model_validate(dict(data))
     except ValidationError as exc:
         raise CaseError(_convert(exc), source=source) from None
 
 
-def load_case(path) -> Case:
-    """Read and validate a TOML case file; raise CaseError (naming the file) on any problem."""
-    path = Path(path)
+def _read_file(path: Path, limit: int, what: str) -> bytes:
+    """The bytes of regular file ``path``, at most ``limit`` of them. A FIFO, device,
+    socket or directory is refused before it is opened (opening or reading one could
+    block or never end); the file is opened non-blocking all the same."""
+    def fail(message):
+        return CaseError(message, source=path, what=what)
+
     try:
-        with path.open("rb") as f:
-            data = tomllib.load(f)
+        info = os.stat(path)
     except FileNotFoundError:
-        raise CaseError("no such file", source=path) from None
+        raise fail("no such file") from None
+    except (OSError, ValueError) as exc:
+        raise fail(f"cannot read the file: {getattr(exc, 'strerror', None) or exc}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise fail("is a directory, not a file")
+    if not stat.S_ISREG(info.st_mode):
+        raise fail("is not a regular file (a FIFO, device or socket); give a file")
+    size = f"{limit // (1 << 20)} MiB"
+    if info.st_size > limit:
+        raise fail(f"is {info.st_size} bytes; at most {size} is read")
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+        with os.fdopen(fd, "rb") as f:
+            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+                raise fail("is not a regular file (a FIFO, device or socket); give a file")
+            data = f.read(limit + 1)
     except OSError as exc:
-        raise CaseError(f"cannot read the file: {exc.strerror or exc}", source=path) from None
+        raise fail(f"cannot read the file: {exc.strerror or exc}") from None
+    if len(data) > limit:
+        raise fail(f"is larger than {size}, the most that is read")
+    return data
+
+
+def _decode(data: bytes, path: Path, what: str) -> str:
+    try:
+        return data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise CaseError(f"not valid UTF-8 text: {exc}", source=path) from None
-    except tomllib.TOMLDecodeError as exc:
+        raise CaseError(f"not valid UTF-8 text: {exc}", source=path, what=what) from None
+
+
+def load_case(path) -> Case:
+    """Read and validate a TOML case file (a regular file of at most 1 MiB); raise
+    CaseError (naming the file) on any problem."""
+    path = Path(path)
+    text = _decode(_read_file(path, MAX_CASE_BYTES, "case"), path, "case")
+    try:
+        data = tomllib.loads(text)
+    except ValueError as exc:  # TOMLDecodeError, or an integer of too many digits
         raise CaseError(f"not valid TOML: {exc}", source=path) from None
+    except RecursionError:
+        raise CaseError("not valid TOML: tables or arrays nested too deeply", source=path) from None
+    except MemoryError:
+        raise CaseError("not valid TOML: too large to parse", source=path) from None
     return parse_case(data, source=str(path))
+
+
+# ---------------------------------------------------------------------- restart states
+def read_state(path) -> dict:
+    """The JSON object of a restart state file (``OUT/steps/state_XXXX.json``, a regular
+    file of at most 64 MiB); CaseError if it cannot be read or is not JSON. Check it
+    against the case with :func:`validate_state`."""
+    path = Path(path)
+    what = "restart state"
+    text = _decode(_read_file(path, MAX_STATE_BYTES, what), path, what)
+    try:
+        data = json.loads(text)
+    except ValueError as exc:  # JSONDecodeError, or an integer of too many digits
+        raise CaseError(f"not valid JSON: {exc}", source=path, what=what) from None
+    except RecursionError:
+        raise CaseError("not valid JSON: nested too deeply", source=path, what=what) from None
+    if not isinstance(data, dict):
+        raise CaseError(f"must be a JSON object with {', '.join(STATE_KEYS)} (got {type(data).__name__})",
+                        source=path, what=what)
+    return data
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _state_crack_issues(case: Case, k: int, crack) -> list:
+    """Problems of ``cracks[k]`` of a restart state, against ``case.crack[k]``."""
+    loc = ("cracks", k)
+    if not isinstance(crack, Mapping):
+        return [(loc, f"must be an object with {', '.join(STATE_CRACK_KEYS)}")]
+    issues = [(loc + (key,), "required") for key in STATE_CRACK_KEYS if key not in crack]
+    if issues:
+        return issues
+    try:
+        points = Crack.model_validate({"points": crack["points"]}).points
+    except ValidationError as exc:
+        return [(loc + ((p,) if p else ()), m) for p, m in _convert(exc)]
+    domain = _Domain(case.domain_bounds(), case.wellbore())
+    issues += _crack_point_issues(domain, points, loc + ("points",))
+    for key in ("tip_start", "tip_end"):
+        if not isinstance(crack[key], bool):
+            issues.append((loc + (key,), f"must be true or false (got {_show(crack[key])})"))
+    if crack["kind"] != case.crack[k].kind:
+        issues.append((loc + ("kind",), f"must be {case.crack[k].kind!r}, the kind of crack[{k}] "
+                                        f"of the case (got {_show(crack['kind'])})"))
+    state = crack["state"]
+    if not (isinstance(state, list) and len(state) == 2 and all(s in TIP_STATES for s in state)):
+        issues.append((loc + ("state",), f"must be two of {', '.join(map(repr, TIP_STATES))} "
+                                         f"(got {_show(state)})"))
+    return issues
+
+
+def _penetrated_issues(case: Case, penetrated) -> list:
+    """Problems of the ``penetrated`` list [[crack, end, cavity], ...] of a restart state."""
+    if not isinstance(penetrated, list):
+        return [(("penetrated",), f"must be an array of [crack, end, cavity] (got {_show(penetrated)})")]
+    issues = []
+    for i, item in enumerate(penetrated):
+        ok = (isinstance(item, list) and len(item) == 3 and all(map(_is_int, item))
+              and 0 <= item[0] < len(case.crack) and item[1] in (0, -1)
+              and 0 <= item[2] < len(case.cavity))
+        if not ok:
+            issues.append((("penetrated", i), f"must be [crack index, end 0 or -1, cavity index] "
+                                              f"of the case's {len(case.crack)} cracks and "
+                                              f"{len(case.cavity)} cavities (got {_show(item)})"))
+    return issues
+
+
+def validate_state(case: Case, data) -> None:
+    """Check a restart state (``read_state``) against ``case``; CaseError on any problem.
+
+    The state needs the keys of ``STATE_KEYS`` (cracks: ``STATE_CRACK_KEYS``); other keys
+    are allowed. The case must have steps (not kind = 'static'); the step lies within
+    ``propagation.max_steps``; there is one crack per crack of the case, of its kind,
+    with finite points placed as the case checks place crack points."""
+    def fail(issues):  # [(loc tuple, message)]
+        return CaseError([(_path(loc), m) for loc, m in issues], source="<state>", what="restart state")
+
+    if case.kind == "static":
+        raise fail([((), "a static case has no steps to restart from (kind = 'static')")])
+    if not isinstance(data, Mapping):
+        raise fail([((), f"must be a JSON object with {', '.join(STATE_KEYS)}")])
+    missing = [((key,), f"required (a restart state has {', '.join(STATE_KEYS)})")
+               for key in STATE_KEYS if key not in data]
+    if missing:
+        raise fail(missing)
+    issues = []
+    step, max_steps = data["step"], case.propagation.max_steps
+    if not (_is_int(step) and 0 <= step <= max_steps):
+        issues.append((("step",), f"must be an integer from 0 to propagation.max_steps = "
+                                  f"{max_steps} (got {_show(step)})"))
+    cracks = data["cracks"]
+    if not (isinstance(cracks, list) and len(cracks) == len(case.crack)):
+        issues.append((("cracks",), f"must be an array of {len(case.crack)} cracks, one per "
+                                    f"crack of the case (got {_show(cracks)})"))
+    else:
+        for k, crack in enumerate(cracks):
+            issues += _state_crack_issues(case, k, crack)
+    issues += _penetrated_issues(case, data["penetrated"])
+    if issues:
+        raise fail(issues)
+
+
+# ---------------------------------------------------------- PETSc options (command line)
+def _is_option_token(token: str) -> bool:
+    """A command-line token that names an option (-name), not a (negative) number."""
+    if not token.startswith("-"):
+        return False
+    try:
+        float(token)
+    except ValueError:
+        return True
+    return False
+
+
+def parse_petsc_args(tokens) -> dict[str, str]:
+    """PETSc options as on a PETSc command line, ``-name [value] ...``, as {name: value}
+    (names without the '-'; an option without a value gets "": a flag, or a viewer
+    printing to the terminal). CaseError for a token that is neither."""
+    options, i = {}, 0
+    while i < len(tokens):
+        token = tokens[i]
+        if not (_is_option_token(token) and re.fullmatch(r"-[A-Za-z][A-Za-z0-9_]*", token)):
+            raise CaseError([("", f"expected a PETSc option -name, got {_short(token)}")],
+                            source="--petsc", what="PETSc options")
+        has_value = i + 1 < len(tokens) and not _is_option_token(tokens[i + 1])
+        options[token[1:]] = tokens[i + 1] if has_value else ""
+        i += 2 if has_value else 1
+    return options
+
+
+def with_petsc_options(case: Case, options: Mapping) -> Case:
+    """``case`` with ``options`` (names without '-') merged over its ``[solver]
+    petsc_options`` (the given ones win), checked as those of a case file are; CaseError
+    naming the option (``-name``) otherwise. The case is frozen: this is a new one."""
+    merged = {**case.solver.petsc_options, **options}
+    try:
+        solver = Solver.model_validate({"petsc_options": merged, "prefix": case.solver.prefix})
+    except ValidationError as exc:
+        issues = [(p.replace("petsc_options.", "-", 1), m) for p, m in _convert(exc)]
+        raise CaseError(issues, source="--petsc", what="PETSc options") from None
+    return case.model_copy(update={"solver": solver})

@@ -11,7 +11,10 @@ options).
 import importlib
 import json
 import os
+import shlex
+import stat
 import sys
+import tempfile
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -55,6 +58,44 @@ def _say(message, style: str | None = None) -> None:
 def _fail(message, code: int):
     _say(message, "red")
     raise typer.Exit(code)
+
+
+def _fail_option(option: str, exc) -> None:
+    """Exit 2 with one line per issue of CaseError ``exc``, each naming ``option``."""
+    _fail("\n".join(f"{option}: {p}: {m}" if p else f"{option}: {m}" for p, m in exc.issues), 2)
+
+
+def _folder_problem(folder: Path) -> str | None:
+    """Why ``folder`` could not be created or written in, or None. Its nearest existing
+    part must be a folder that takes a file: a probe file is created there and removed
+    again, so that nothing is left behind (every MPI rank may probe: the names differ)."""
+    existing = folder
+    while True:
+        try:
+            info = os.stat(existing)
+            break
+        except (FileNotFoundError, NotADirectoryError):
+            existing = existing.parent
+        except OSError as exc:
+            return f"cannot access {existing}: {exc.strerror or exc}"
+    if not stat.S_ISDIR(info.st_mode):
+        return f"{existing} exists and is not a folder"
+    try:
+        fd, probe = tempfile.mkstemp(dir=existing, prefix=".dolfrac-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        return f"cannot create files in {existing} ({exc.strerror or exc})"
+    return None
+
+
+def _check_out(out_dir: Path) -> None:
+    """Exit 2 naming --out unless the run can create and write ``out_dir`` and its
+    ``steps`` folder (before anything is computed)."""
+    for folder in (out_dir, out_dir / "steps"):
+        problem = _folder_problem(folder)
+        if problem is not None:
+            _fail(f"--out {out_dir}: {problem}", 2)
 
 
 _SOLVER_STACK = ("dolfinx", "petsc4py", "mpi4py", "basix", "ufl", "ffcx")
@@ -109,17 +150,37 @@ def run(
     restart: Annotated[Optional[Path], typer.Option(
         "--restart", metavar="STATE.json",
         help="Continue from a saved step (OUT/steps/state_XXXX.json of an earlier run).")] = None,
+    petsc: Annotated[Optional[list[str]], typer.Option(
+        "--petsc", metavar="OPTIONS",
+        help="PETSc options, e.g. \"-ksp_monitor -snes_rtol 1e-9\" (over the case file's "
+             "[solver] petsc_options).")] = None,
+    petsc_args: Annotated[Optional[list[str]], typer.Argument(
+        metavar="[-- PETSC_OPTIONS...]", help="PETSc options after `--`, as for --petsc.",
+        show_default=False)] = None,
 ):
     """Validate a case file, then run it, writing results to the output folder."""
-    from dolfrac.case import CaseError, load_case
+    from dolfrac.case import CaseError, load_case, parse_petsc_args, read_state, validate_state, \
+        with_petsc_options
 
     try:
         case = load_case(case_file)
     except CaseError as exc:
         _fail(exc, 2)
+    try:
+        tokens = [t for text in petsc or [] for t in shlex.split(text)] + list(petsc_args or [])
+    except ValueError as exc:  # an unclosed quote
+        _fail(f"--petsc: {exc}", 2)
+    try:
+        case = with_petsc_options(case, parse_petsc_args(tokens))
+    except CaseError as exc:
+        _fail_option("--petsc", exc)
     out_dir = out if out is not None else Path("results") / case.name
-    if restart is not None and not restart.is_file():
-        _fail(f"--restart: no such state file {restart}", 2)
+    if restart is not None:
+        try:
+            validate_state(case, read_state(restart))
+        except CaseError as exc:
+            _fail_option(f"--restart {restart}", exc)
+    _check_out(out_dir)
     driver = _import("dolfrac.driver")
     try:
         summary = driver.run_case(case, out_dir, restart=restart)

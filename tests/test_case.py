@@ -2,11 +2,20 @@
 
 import copy
 import inspect
+import json
+import os
+import re
+import subprocess
+import sys
+import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from dolfrac.case import GENERATOR_PARAMS, GENERATORS, CaseError, load_case, parse_case
+from dolfrac.case import (GENERATOR_PARAMS, GENERATORS, MAX_CASE_BYTES, MAX_CRACK_POINTS, CaseError,
+                          crossing_cracks, load_case, parse_case, parse_petsc_args, read_state,
+                          validate_state, with_petsc_options)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -326,3 +335,250 @@ def test_nf_cracks_are_refused_by_the_driver_with_the_field():
     nf = case.crack[0].model_copy(update={"kind": "NF"})
     with pytest.raises(driver.RunError, match=r"crack\[0\]\.kind = 'NF'"):
         driver.build(case.model_copy(update={"crack": (nf,)}))
+
+
+# ------------------------------------------------------- hostile inputs (one clear error)
+def propagation():
+    """A valid propagation case: the Griffith plate with a [propagation] table."""
+    return edited(griffith, lambda d: (d["case"].update(kind="propagation"),
+                                       d.update(propagation={"increment": 0.1, "max_steps": 8})))
+
+
+def test_case_file_must_be_a_regular_file(tmp_path):
+    fifo = tmp_path / "case.fifo"
+    os.mkfifo(fifo)  # no writer: opening it for reading would block
+    for path in (fifo, Path("/dev/zero"), Path("/dev/null"), tmp_path):
+        with pytest.raises(CaseError) as info:
+            load_case(path)
+        msg = str(info.value)
+        assert msg.count("\n") == 0 and str(path) in msg
+        assert ("is a directory" if path == tmp_path else "is not a regular file") in msg
+
+
+def test_case_file_size_is_capped(tmp_path):
+    big = tmp_path / "big.toml"
+    big.write_text("# " + "x" * MAX_CASE_BYTES + "\n")
+    with pytest.raises(CaseError, match=r"at most 1 MiB is read"):
+        load_case(big)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("a = " + "[" * 5000 + "]" * 5000, "nested too deeply"),        # RecursionError in tomllib
+    ("a = " + "{b = " * 40 + "1" + "}" * 40, "a.b.b"),               # parsed: too deep for a case
+    ("E = " + "9" * 5000, "not valid TOML"),                           # integer string limit
+    ("a = \"\xff\"", "not valid UTF-8"),
+])
+def test_unparsable_or_too_deep_toml(tmp_path, text, message):
+    path = tmp_path / "case.toml"
+    path.write_bytes(text.encode("latin-1"))
+    with pytest.raises(CaseError, match=re.escape(message)):
+        load_case(path)
+
+
+def test_too_deep_or_self_containing_dicts():
+    msg = error_of(edited(griffith, lambda d: d["mesh"]["params"].update(
+        refine=[{"segment": [[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[0.0]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]}])))
+    assert "mesh.params.refine[0].segment" in msg and "nested more than 32" in msg
+    loop = griffith()
+    loop["mesh"]["params"]["refine"] = [loop]
+    assert "nested more than 32" in error_of(loop)
+
+
+def test_huge_numbers_are_errors_not_overflows():
+    msg = error_of(edited(griffith, lambda d: d["material"].update(E=10**400)))
+    assert "material.E: must be a number (got an integer of about 400 digits)" in msg
+    msg = error_of(edited(griffith, lambda d: d["crack"][0].update(points=[[-(10**400), 0.0], [1.0, 0.0]])))
+    assert "crack[0].points[0]: must be finite" in msg
+    msg = error_of(edited(griffith, lambda d: d["mesh"]["params"].update(
+        refine=[{"box": [0, 0, 10**400, 1], "h": 0.1}])))
+    assert "mesh.params.refine[0].box:" in msg
+
+
+def test_long_strings_are_cut_in_messages():
+    msg = error_of(edited(griffith, lambda d: d["case"].update(name="x" * 10**6)))
+    assert "case.name:" in msg and "(1000000 characters)" in msg and len(msg) < 500
+
+
+def test_crack_point_limits():
+    many = [[-1.0 + 2.0 * i / 10**5, 0.0] for i in range(10**5)]
+    msg = error_of(edited(griffith, lambda d: d["crack"][0].update(points=many)))
+    assert f"crack[0].points: a crack may have at most {MAX_CRACK_POINTS} points (got 100000)" in msg
+    line = lambda y, n: [[-4.0 + 8.0 * i / n, y] for i in range(n)]  # noqa: E731
+    parse_case(edited(griffith, lambda d: d.update(crack=[{"points": line(0.0, 5000)},
+                                                         {"points": line(1.0, 5000)}])))
+    msg = error_of(edited(griffith, lambda d: d.update(crack=[{"points": line(0.0, 6000)},
+                                                             {"points": line(1.0, 6000)}])))
+    assert f"crack: the cracks have 12000 points in total; at most {MAX_CRACK_POINTS}" in msg
+
+
+@pytest.mark.parametrize("second, meets", [
+    ([[0.0, -1.0], [0.0, 1.0]], "segment 0 of crack[1] meets segment 0 of crack[0]"),   # X
+    ([[0.0, 0.0], [0.0, 1.0]], "segment 0 of crack[1] meets segment 0 of crack[0]"),    # T: end on it
+    ([[2.0, 0.5], [1.0, 0.0]], "segment 0 of crack[1] meets segment 0 of crack[0]"),    # end to end
+    ([[0.5, 0.0], [2.0, 0.0]], "segment 0 of crack[1] meets segment 0 of crack[0]"),    # overlapping
+    ([[1.5, 1.0], [1.5, 0.5], [-0.5, -0.5], [-0.5, -1.0]], "segment 1 of crack[1]"),     # kinked
+])
+def test_crossing_or_touching_cracks_are_refused(second, meets):
+    msg = error_of(edited(griffith, lambda d: d["crack"].append({"points": second})))
+    assert f"crack[1]: crosses or touches crack[0] ({meets}" in msg
+    assert "crossing cracks and junctions are not supported yet" in msg
+
+
+def test_cracks_apart_are_accepted():
+    for second in ([[0.0, 1e-6], [0.0, 1.0]], [[-1.0, 1e-9], [1.0, 1e-9]], [[1.0 + 1e-9, 0.0], [2.0, 0.0]]):
+        assert crossing_cracks(parse_case(edited(griffith, lambda d: d["crack"].append({"points": second})))) == []
+
+
+def test_crossing_check_is_vectorised():
+    x = np.linspace(-4.0, 4.0, 5000)
+    a, b = np.c_[x, 0.3 * np.sin(5 * x)], np.c_[x, 0.3 * np.sin(5 * x) + 0.61]
+    t0 = time.perf_counter()
+    parse_case(edited(griffith, lambda d: d.update(crack=[{"points": a.tolist()}, {"points": b.tolist()}])))
+    b[2500, 1] = 0.0  # one point of crack 1 pulled down across crack 0
+    msg = error_of(edited(griffith, lambda d: d.update(crack=[{"points": a.tolist()}, {"points": b.tolist()}])))
+    assert "crack[1]: crosses or touches crack[0] (segment 2499 of crack[1]" in msg
+    assert time.perf_counter() - t0 < 5.0
+
+
+def test_mesh_cell_count_guard():
+    msg = error_of(edited(griffith, lambda d: d["mesh"]["params"].update(h=1e-4)))
+    assert "mesh: the mesh would have about 6.9e10 cells" in msg
+    assert "more than max_cells = 2000000" in msg and "`max_cells = N` in [mesh]" in msg
+    big = edited(griffith, lambda d: d["mesh"]["params"].update(h=0.005))  # ~1.4e7 cells
+    assert "mesh: the mesh would have about 2.8e7 cells" in error_of(big)
+    big["mesh"]["max_cells"] = 30_000_000
+    assert parse_case(big).mesh.max_cells == 30_000_000
+    for bad, expected in ((0, "must be > 0 (got 0)"), (-5, "must be > 0"), (1.5, "must be an integer"),
+                          ("many", "must be an integer")):
+        msg = error_of(edited(griffith, lambda d: d["mesh"].update(max_cells=bad)))
+        assert f"mesh.max_cells: {expected}" in msg
+    msg = error_of(edited(base_case, lambda d: d["mesh"].update(params={"h_path": 1e-5})))
+    assert "mesh: the mesh would have about" in msg
+
+
+@pytest.mark.parametrize("option, value, problem", [
+    ("ksp_view", ":../elsewhere.txt", "writes to the file '../elsewhere.txt'"),
+    ("ksp_view", "ascii:/tmp/out.txt", "writes to the file '/tmp/out.txt'"),
+    ("snes_monitor", "ascii:monitor.txt", "writes to the file 'monitor.txt'"),
+    ("log_view", ":log.txt", "writes to the file 'log.txt'"),
+    ("ksp_converged_reason", ":reason.txt", "writes to the file 'reason.txt'"),
+    ("ksp_view_mat", "binary", "'binary' is not the terminal or a draw window"),
+    ("mat_view", "ascii,hdf5:m.h5", "writes to the file 'm.h5'"),
+    ("ksp_monitor", False, "false does not turn a PETSc viewer off"),
+    ("ksp_monitor", 2, "'2' is not the terminal"),
+    ("options_file", "opts.txt", "names a file or folder"),
+])
+def test_petsc_viewer_options_may_not_write_files(option, value, problem):
+    msg = error_of(edited(griffith, lambda d: d.update(solver={"petsc_options": {option: value}})))
+    line = next(line for line in msg.splitlines() if f"solver.petsc_options.{option}: " in line)
+    assert problem in line and "dolfrac writes files only into the output folder" in line
+
+
+def test_petsc_viewer_options_to_the_terminal_are_allowed():
+    options = {"ksp_monitor": True, "snes_monitor": "", "ksp_view": "::ascii_info_detail",
+               "snes_converged_reason": "ascii", "ksp_view_pre": "ascii:stdout", "log_view": True,
+               "mat_view": "draw", "snes_rtol": 1e-9, "pc_type": "lu", "ksp_error_if_not_converged": True}
+    case = parse_case(edited(griffith, lambda d: d.update(solver={"petsc_options": options})))
+    got = dict(case.solver.petsc_options)
+    # a bare viewer option prints to the terminal; PETSc would read `true` as a viewer type
+    assert got["ksp_monitor"] == "" and got["log_view"] == ""
+    assert got["ksp_error_if_not_converged"] is True and got["snes_rtol"] == 1e-9
+    # the rule applies to the full option name: prefix "log_" + "view" is -log_view
+    msg = error_of(edited(griffith, lambda d: d.update(solver={"prefix": "log_",
+                                                               "petsc_options": {"view": ":x.txt"}})))
+    assert "solver.petsc_options.view: ':x.txt' writes to the file 'x.txt'" in msg
+
+
+def test_petsc_options_from_the_command_line():
+    assert parse_petsc_args(["-ksp_monitor", "-snes_rtol", "1e-9", "-snes_atol", "-1e-3", "-pc_type", "lu"]) \
+        == {"ksp_monitor": "", "snes_rtol": "1e-9", "snes_atol": "-1e-3", "pc_type": "lu"}
+    for tokens, bad in ((["snes_rtol", "1"], "'snes_rtol'"), (["--ksp_monitor"], "'--ksp_monitor'"),
+                        (["-ksp.type", "cg"], "'-ksp.type'")):
+        with pytest.raises(CaseError, match=f"expected a PETSc option -name, got {re.escape(bad)}"):
+            parse_petsc_args(tokens)
+    base = parse_case(edited(griffith, lambda d: d.update(solver={"petsc_options": {
+        "snes_rtol": 1e-8, "pc_type": "lu"}})))
+    case = with_petsc_options(base, {"snes_rtol": "1e-9", "ksp_monitor": ""})
+    assert dict(case.solver.petsc_options) == {"snes_rtol": "1e-9", "pc_type": "lu", "ksp_monitor": ""}
+    assert dict(base.solver.petsc_options)["snes_rtol"] == 1e-8  # frozen: a new case
+    assert case.solver.prefix == base.solver.prefix and case.material == base.material
+    with pytest.raises(CaseError) as info:
+        with_petsc_options(base, {"ksp_view": "binary:a.bin"})
+    assert info.value.issues[0][0] == "-ksp_view" and "writes to the file 'a.bin'" in info.value.issues[0][1]
+
+
+# ----------------------------------------------------------------------- restart states
+def state_of(case, step=3):
+    """A restart state as driver.save_geometry writes it, for ``case``'s cracks grown a bit."""
+    return {"step": step,
+            "cracks": [{"points": [list(p) for p in c.points] + [[c.points[-1][0] + 0.1, c.points[-1][1]]],
+                        "tip_start": True, "tip_end": True, "kind": c.kind, "state": ["active", "active"]}
+                       for c in case.crack],
+            "penetrated": []}
+
+
+def state_error(case, data) -> str:
+    with pytest.raises(CaseError) as info:
+        validate_state(case, data)
+    return str(info.value)
+
+
+def test_valid_state_and_extra_keys():
+    case = parse_case(propagation())
+    validate_state(case, state_of(case))
+    validate_state(case, state_of(case) | {"time": 1.5, "fluid": {"p": [1.0]}})  # the core may add fields
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda s: s.pop("penetrated"), "penetrated: required (a restart state has step, cracks, penetrated)"),
+    (lambda s: s.pop("step"), "step: required"),
+    (lambda s: s["cracks"][0].pop("state"), "cracks[0].state: required"),
+    (lambda s: s.update(step=9), "step: must be an integer from 0 to propagation.max_steps = 8 (got 9)"),
+    (lambda s: s.update(step=True), "step: must be an integer"),
+    (lambda s: s.update(cracks=[]), "cracks: must be an array of 1 cracks"),
+    (lambda s: s["cracks"][0]["points"].__setitem__(1, [float("nan"), 0.0]), "cracks[0].points[1]: must be finite"),
+    (lambda s: s["cracks"][0]["points"].__setitem__(1, [9.0, 0.0]),
+     "cracks[0].points[1]: point (9.0, 0.0) lies outside the domain [-5, 5] x [-15, 15]"),
+    (lambda s: s["cracks"][0]["points"].__setitem__(-1, [-20.0, 0.0]), "cracks[0].points[2]: end point"),
+    (lambda s: s["cracks"][0].update(points=[[0.0, 0.0]]), "cracks[0].points: a crack needs at least 2 points"),
+    (lambda s: s["cracks"][0].update(kind="NF"), "cracks[0].kind: must be 'HF'"),
+    (lambda s: s["cracks"][0].update(tip_end="yes"), "cracks[0].tip_end: must be true or false"),
+    (lambda s: s["cracks"][0].update(state=["active", "gone"]), "cracks[0].state: must be two of"),
+    (lambda s: s.update(penetrated=[[0, 1, 0]]), "penetrated[0]: must be [crack index, end 0 or -1, cavity index]"),
+])
+def test_invalid_states(edit, message):
+    case = parse_case(propagation())
+    data = state_of(case)
+    edit(data)
+    assert message in state_error(case, data)
+
+
+def test_a_static_case_cannot_restart():
+    case = parse_case(griffith())
+    assert "a static case has no steps to restart from" in state_error(case, state_of(case))
+
+
+def test_read_state(tmp_path):
+    path = tmp_path / "state.json"
+    path.write_text(json.dumps({"step": 0}))
+    assert read_state(path) == {"step": 0}
+    for text, message in (("not json", "not valid JSON"), ("[1, 2]", "must be a JSON object"),
+                          ("[" * 100000 + "]" * 100000, "nested too deeply")):
+        path.write_text(text)
+        with pytest.raises(CaseError, match=message):
+            read_state(path)
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    with pytest.raises(CaseError, match="is not a regular file"):
+        read_state(fifo)
+    with pytest.raises(CaseError, match="no such file"):
+        read_state(tmp_path / "missing.json")
+
+
+def test_case_validation_imports_no_solver_stack():
+    code = ("import sys\n"
+            "from dolfrac.case import load_case\n"
+            f"load_case({str(ROOT / 'demos' / 'griffith.toml')!r})\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('dolfinx', 'gmsh', 'ufl', 'ffcx')))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

@@ -5,6 +5,7 @@ replaced by small test doubles in sys.modules, so these tests check the CLI only
 """
 
 import json
+import os
 import subprocess
 import sys
 import types
@@ -190,3 +191,134 @@ def test_missing_dolfinx_is_a_message_not_a_traceback(monkeypatch):
     result = runner.invoke(app, ["bench"])
     assert result.exit_code == 1
     assert "needs DOLFINx" in result.stderr and "wheels" in result.stderr
+
+
+# ------------------------------------------------------------ hostile inputs: exit 2, one line
+PROPAGATION = (ROOT / "demos" / "griffith.toml").read_text().replace(
+    'kind = "static"', 'kind = "propagation"') + "\n[propagation]\nincrement = 0.1\nmax_steps = 8\n"
+
+
+@pytest.fixture
+def driver_calls(monkeypatch):
+    """A stand-in driver that records (case, out_dir, restart) and runs nothing."""
+    calls = []
+    fake_module(monkeypatch, "dolfrac.driver", RunError=RuntimeError,
+                run_case=lambda case, out, restart=None: calls.append((case, out, restart)) or {})
+    return calls
+
+
+def refused(args, option, driver_calls) -> str:
+    """Run ``dolfrac run ARGS``: it must exit 2 with lines that each name ``option``, no
+    traceback, and not call the driver. Returns stderr."""
+    result = runner.invoke(app, ["run", *map(str, args)])
+    assert result.exit_code == 2, result.output
+    assert "Traceback" not in result.output and not driver_calls
+    lines = result.stderr.strip().splitlines()
+    assert lines and all(line.startswith(option) for line in lines), lines
+    return result.stderr
+
+
+def test_out_that_is_a_file_or_under_a_file(tmp_path, driver_calls):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    for out in (afile, afile / "sub", Path("/dev/null"), Path("/dev/null/sub")):
+        msg = refused([GRIFFITH, "--out", out], f"--out {out}", driver_calls)
+        assert "exists and is not a folder" in msg
+    (tmp_path / "D").mkdir()
+    (tmp_path / "D" / "steps").write_text("x")  # the driver writes OUT/steps/
+    assert "D/steps exists and is not a folder" in refused([GRIFFITH, "--out", tmp_path / "D"], "--out",
+                                                          driver_calls)
+    assert afile.read_text() == "x"
+
+
+def test_out_that_cannot_be_written_even_by_root(driver_calls):
+    if not Path("/proc/self").is_dir():
+        pytest.skip("needs Linux /proc (a folder nobody can create files in)")
+    for out in (Path("/proc/dolfrac-out"), Path("/proc/self/dolfrac-out/sub")):
+        msg = refused([GRIFFITH, "--out", out], f"--out {out}", driver_calls)
+        assert "cannot create files in /proc" in msg
+
+
+def test_out_in_a_read_only_folder(tmp_path, driver_calls):
+    if os.geteuid() == 0:
+        pytest.skip("root writes into a chmod 555 folder; test_out_that_cannot_be_written_even_by_root "
+                    "covers a folder that cannot be written")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        for out in (ro, ro / "sub"):
+            assert "cannot create files in" in refused([GRIFFITH, "--out", out], "--out", driver_calls)
+    finally:
+        ro.chmod(0o755)
+
+
+def test_out_is_checked_without_leaving_anything(tmp_path, driver_calls):
+    result = runner.invoke(app, ["run", str(GRIFFITH), "--out", str(tmp_path / "new" / "D")])
+    assert result.exit_code == 0, result.output
+    assert list(tmp_path.iterdir()) == [] and driver_calls[0][1] == tmp_path / "new" / "D"
+
+
+def test_restart_file_problems(tmp_path, driver_calls):
+    case = tmp_path / "prop.toml"
+    case.write_text(PROPAGATION)
+    state = tmp_path / "state.json"
+    good = {"step": 2, "cracks": [{"points": [[-1.1, 0.0], [1.0, 0.0], [1.1, 0.0]], "tip_start": True,
+                                   "tip_end": True, "kind": "HF", "state": ["active", "active"]}],
+            "penetrated": []}
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    for content, expected in (("not json", "not valid JSON"),
+                              ({k: v for k, v in good.items() if k != "penetrated"}, "penetrated: required"),
+                              (good | {"step": 99}, "step: must be an integer from 0 to"),
+                              (fifo, "is not a regular file"),
+                              (tmp_path / "missing.json", "no such file")):
+        path = content if isinstance(content, Path) else state
+        if not isinstance(content, Path):
+            state.write_text(content if isinstance(content, str) else json.dumps(content))
+        assert expected in refused([case, "--out", tmp_path / "D", "--restart", path],
+                                   f"--restart {path}", driver_calls)
+    state.write_text(json.dumps(good))
+    assert "a static case has no steps" in refused([GRIFFITH, "--out", tmp_path / "D", "--restart", state],
+                                                   "--restart", driver_calls)
+    result = runner.invoke(app, ["run", str(case), "--out", str(tmp_path / "D"), "--restart", str(state)])
+    assert result.exit_code == 0, result.output
+    assert driver_calls[0][2] == state and not (tmp_path / "D").exists()
+
+
+def test_petsc_options_from_the_command_line_over_the_case_file(tmp_path, driver_calls):
+    case = tmp_path / "case.toml"
+    case.write_text(GRIFFITH.read_text() + '\n[solver]\nprefix = "p_"\n[solver.petsc_options]\n'
+                                           'snes_rtol = 1e-8\npc_type = "lu"\n')
+    out = ["--out", str(tmp_path / "D")]
+    result = runner.invoke(app, ["run", str(case), *out, "--petsc", "-ksp_monitor -snes_rtol 1e-9",
+                                 "--", "-snes_atol", "-1e-12", "-ksp_view", "::ascii_info"])
+    assert result.exit_code == 0, result.output
+    given = driver_calls[0][0].solver
+    assert dict(given.petsc_options) == {"snes_rtol": "1e-9", "pc_type": "lu", "ksp_monitor": "",
+                                         "snes_atol": "-1e-12", "ksp_view": "::ascii_info"}
+    assert given.prefix == "p_"
+    driver_calls.clear()
+    msg = refused([case, *out, "--petsc", "-ksp_view :../elsewhere.txt"], "--petsc: -ksp_view:", driver_calls)
+    assert "writes to the file '../elsewhere.txt'" in msg
+    assert "got 'ksp_rtol'" in refused([case, *out, "--", "ksp_rtol", "1"], "--petsc:", driver_calls)
+    assert "closing quotation" in refused([case, *out, "--petsc", "-ksp_type 'cg"], "--petsc:", driver_calls)
+
+
+GOOD = BAD.replace("E = -3e9", "E = 3e9")
+CROSSING = "[[crack]]\npoints = [[-1.0, 0.0], [1.0, 0.0]]\n[[crack]]\npoints = [[0.0, -1.0], [0.0, 1.0]]\n"
+
+
+@pytest.mark.parametrize("make, expected", [
+    (lambda p: os.mkfifo(p), "is not a regular file"),  # no writer: reading it would block
+    (lambda p: p.write_text(GOOD + CROSSING), "crack[1]: crosses or touches crack[0]"),
+    (lambda p: p.write_text(GOOD.replace("h = 0.5", "h = 1e-5")), "mesh: the mesh would have about"),
+])
+def test_hostile_case_files_in_a_subprocess(tmp_path, make, expected):
+    case = tmp_path / "case.toml"
+    make(case)
+    out_dir = tmp_path / "D"
+    proc = subprocess.run([sys.executable, "-m", "dolfrac.cli", "run", str(case), "--out", str(out_dir)],
+                          capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert proc.returncode == 2 and expected in proc.stderr and "Traceback" not in proc.stderr
+    assert not out_dir.exists()
