@@ -13,14 +13,18 @@ Per run, ``FieldWriter`` (or ``write_fields`` once per step) writes
   ``u`` (DG1, Eq. (7) evaluated inside each sub-cell, so ParaView shows the crack
   opening) and the sub-cell stresses ``sxx``, ``syy``, ``sxy``, ``vm`` (DG0, Pa).
 
-``write_table`` and ``write_json`` write on rank 0 only.
+``write_table`` and ``write_json`` write on rank 0 only, atomically (``atomic_write``):
+a run killed at any instant leaves each of their files complete or absent.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
+import os
+import uuid
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -253,6 +257,27 @@ def write_fields(out_dir: Path, model: ElasticModel, state: State, step: int, t:
 
 # -- tables and JSON (rank 0) -----------------------------------------------------------
 
+@contextlib.contextmanager
+def atomic_write(path: Path, mode: str = "w", **open_kwargs):
+    """Open ``path`` for writing so that it is replaced whole or not at all: the file
+    object writes a temporary ``.<name>.<random>.tmp`` in the same folder, which is
+    flushed, fsynced and renamed onto ``path`` (``os.replace``) when the block ends; if
+    the block raises, the temporary file is removed and ``path`` is left as it was.
+    ``mode`` is "w" or "wb"; ``open_kwargs`` go to ``open`` (e.g. ``newline=""``)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    try:
+        with os.fdopen(fd, mode, **open_kwargs) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def _plain(obj):
     """``obj`` with numpy scalars/arrays, paths and tuples made JSON-native; NaN and
     ±inf become None (strict JSON)."""
@@ -271,12 +296,12 @@ def _plain(obj):
 
 def write_table(path: Path, rows: list[dict], comm: MPI.Comm = MPI.COMM_WORLD) -> Path:
     """CSV with a header (the union of the keys, in order of first appearance) of
-    flat dict rows; missing values are empty. Rank 0 writes."""
+    flat dict rows; missing values are empty. Rank 0 writes (atomically)."""
     path = Path(path)
     if comm.rank == 0:
         path.parent.mkdir(parents=True, exist_ok=True)
         keys = list(dict.fromkeys(k for r in rows for k in r))
-        with path.open("w", newline="") as f:
+        with atomic_write(path, "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=keys, restval="")
             w.writeheader()
             w.writerows(_plain(r) for r in rows)
@@ -288,5 +313,7 @@ def write_json(path: Path, obj, comm: MPI.Comm = MPI.COMM_WORLD) -> Path:
     path = Path(path)
     if comm.rank == 0:
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(_plain(obj), indent=2) + "\n")
+        text = json.dumps(_plain(obj), indent=2) + "\n"
+        with atomic_write(path) as f:
+            f.write(text)
     return path

@@ -36,9 +36,11 @@ def _gather(comm: MPI.Comm, a: np.ndarray) -> np.ndarray | None:
 
 
 def _save(fig, path: Path) -> Path:
+    """Write ``fig`` to ``path`` (format from the suffix) atomically, and close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=150, bbox_inches="tight")
+    with io.atomic_write(path, "wb") as f:
+        fig.savefig(f, format=path.suffix.lstrip(".") or None, dpi=150, bbox_inches="tight")
     plt.close(fig)
     return path
 

@@ -5,6 +5,7 @@ Also runs under mpiexec (the output folder is rank 0's tmp_path).
 """
 
 import json
+import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -160,3 +161,52 @@ def test_figures(griffith, out):
         plot.plot_state(model, st, out / "bad.png", field="szz")
     COMM.barrier()
     assert all(_png_ok(p) for p in pngs)
+
+
+class _Boom:
+    """A value whose text fails: the CSV writer raises in the middle of a file."""
+
+    def __str__(self):
+        raise RuntimeError("boom")
+
+
+def test_a_failure_in_the_middle_of_writing_keeps_the_old_file(out):
+    csv_path, json_path, png_path = out / "tips.csv", out / "summary.json", out / "path.png"
+    io.write_table(csv_path, [{"step": 0, "KI": 1.0}])
+    io.write_json(json_path, {"steps": 1})
+    if COMM.rank == 0:
+        with pytest.raises(RuntimeError, match="boom"):
+            io.write_table(csv_path, [{"step": s, "KI": 2.0} for s in range(5000)] + [{"step": _Boom()}])
+        with pytest.raises(RuntimeError, match="half"):
+            with io.atomic_write(json_path) as f:
+                f.write('{"steps": ')
+                raise RuntimeError("half written")
+        png_path.write_bytes(b"old")
+        fig = plot.plt.figure()
+
+        def savefig(f, **kwargs):
+            f.write(b"\x89PNG partial")
+            raise RuntimeError("disk full")
+
+        fig.savefig = savefig
+        with pytest.raises(RuntimeError, match="disk full"):
+            plot._save(fig, png_path)
+        plot.plt.close(fig)
+    COMM.barrier()
+    assert csv_path.read_text().splitlines() == ["step,KI", "0,1.0"]
+    assert json.loads(json_path.read_text()) == {"steps": 1}
+    assert png_path.read_bytes() == b"old"
+    assert sorted(p.name for p in out.iterdir()) == ["path.png", "summary.json", "tips.csv"]  # no temporaries
+
+
+def test_atomic_write_replaces_the_file_with_the_usual_mode(out):
+    path = out / "a.json"
+    if COMM.rank == 0:
+        path.write_text("old")
+        with io.atomic_write(path) as f:
+            f.write("new")
+    COMM.barrier()
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.read_text() == "new" and (path.stat().st_mode & 0o777) == 0o666 & ~umask
+    assert [p.name for p in out.iterdir()] == ["a.json"]
