@@ -153,9 +153,9 @@ def run(
     petsc: Annotated[Optional[list[str]], typer.Option(
         "--petsc", metavar="OPTIONS",
         help="PETSc options, e.g. \"-ksp_monitor -snes_rtol 1e-9\" (over the case file's "
-             "[solver] petsc_options).")] = None,
+             "solver.petsc_options).")] = None,
     petsc_args: Annotated[Optional[list[str]], typer.Argument(
-        metavar="[-- PETSC_OPTIONS...]", help="PETSc options after `--`, as for --petsc.",
+        metavar="-- PETSC_OPTIONS", help="PETSc options after `--`, as for --petsc.",
         show_default=False)] = None,
 ):
     """Validate a case file, then run it, writing results to the output folder."""
