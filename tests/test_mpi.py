@@ -2,12 +2,22 @@
 ``mpiexec -n 2`` gives the values of the serial in-process run to 1e-8 relative.
 
 The serial rows come from the session cache (conftest.verification_rows), so running
-this file with test_verification.py costs only the 2-rank run."""
+this file with test_verification.py costs only the 2-rank run.
+
+``mpiexec`` and the ``dolfrac`` console script are taken from ``$DOLFRAC_MPIEXEC`` and
+``$DOLFRAC_CLI`` (a path or a name on PATH) if set, else from next to ``sys.executable``
+(a virtualenv's bin), else from PATH (``shutil.which``: Debian's pip puts ``dolfrac`` in
+/usr/local/bin), else from the base Python's bin (a venv on a conda env). If one is missing the tests fail and say how to point at it;
+``DOLFRAC_SKIP_MPI=1`` skips them instead. As root under Open MPI, its run-as-root
+variables are set for the launched ``mpiexec``."""
 
 from __future__ import annotations
 
+import functools
 import json
 import os
+import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -19,15 +29,70 @@ pytestmark = pytest.mark.mpi
 
 PROBLEMS = ["griffith", "sneddon", "kirsch"]
 BIN = Path(sys.executable).parent
-MPIEXEC = BIN / "mpiexec"
-DOLFRAC = BIN / "dolfrac"
 TIMEOUT = 1200
 
 
-def _run(cmd):
+def _find(var: str, name: str) -> tuple[Path | None, str]:
+    """The executable ``name``: ``$var`` if set, else next to sys.executable, else on
+    PATH, else in sys.base_prefix/bin. Returns (path or None, where it was looked for)."""
+    given = os.environ.get(var)
+    if given:
+        found = shutil.which(given)
+        return (Path(found) if found else None), f"${var}={given}"
+    if (BIN / name).exists():
+        return BIN / name, str(BIN)
+    found = shutil.which(name)
+    if found:
+        return Path(found), "PATH"
+    base = Path(sys.base_prefix) / "bin" / name  # a --system-site-packages venv's base (conda env)
+    if base.exists():
+        return base, str(base.parent)
+    return None, f"${var} (unset), {BIN}, PATH, {base.parent}"
+
+
+MPIEXEC, MPIEXEC_WHERE = _find("DOLFRAC_MPIEXEC", "mpiexec")
+DOLFRAC, DOLFRAC_WHERE = _find("DOLFRAC_CLI", "dolfrac")
+
+
+def _require(*tools: str) -> None:
+    """Skip under mpiexec and with DOLFRAC_SKIP_MPI=1; otherwise fail (never skip
+    silently) unless the executables named in ``tools`` ("mpiexec", "dolfrac") exist."""
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("launches its own mpiexec: run this file without mpiexec")
+    if os.environ.get("DOLFRAC_SKIP_MPI") == "1":
+        pytest.skip("DOLFRAC_SKIP_MPI=1")
+    missing = []
+    if "mpiexec" in tools and MPIEXEC is None:
+        missing.append(f"no mpiexec found (looked at {MPIEXEC_WHERE}): set DOLFRAC_MPIEXEC to the mpiexec of "
+                       "the MPI that mpi4py and DOLFINx are built with")
+    if "dolfrac" in tools and DOLFRAC is None:
+        missing.append(f"no dolfrac console script found (looked at {DOLFRAC_WHERE}): `pip install -e .` "
+                       "installs it, or set DOLFRAC_CLI to its path")
+    if missing:
+        pytest.fail("; ".join(missing) + ". DOLFRAC_SKIP_MPI=1 skips the MPI tests instead.", pytrace=False)
+
+
+@functools.lru_cache(maxsize=None)
+def _env() -> dict[str, str]:
     env = dict(os.environ)
     env.setdefault("OMP_NUM_THREADS", "1")
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=TIMEOUT, env=env,
+    if MPIEXEC is not None and hasattr(os, "geteuid") and os.geteuid() == 0:
+        # Open MPI refuses to start as root without these (MPICH ignores them)
+        root_ok = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
+        try:
+            out = subprocess.run([str(MPIEXEC), "--version"], capture_output=True, text=True, timeout=60,
+                                 env={**env, **root_ok})
+            version = out.stdout + out.stderr
+        except (OSError, subprocess.SubprocessError):
+            version = ""
+        if re.search(r"open\s*mpi|open\s*rte|\bprte|prrte", version, re.IGNORECASE):
+            for k, v in root_ok.items():
+                env.setdefault(k, v)
+    return env
+
+
+def _run(cmd):
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=TIMEOUT, env=_env(),
                           cwd=Path(__file__).resolve().parents[1])
 
 
@@ -52,12 +117,7 @@ for row in verification.run(sys.argv[1:]):
 
 @pytest.fixture(scope="module")
 def mpi_run():
-    if MPI.COMM_WORLD.size > 1:
-        pytest.skip("launches its own mpiexec: run this file without mpiexec")
-    if not MPIEXEC.exists():
-        pytest.skip(f"no mpiexec next to {sys.executable}")
-    if not DOLFRAC.exists():
-        pytest.skip(f"no dolfrac console script next to {sys.executable}")
+    _require("mpiexec", "dolfrac")
     proc = _run([str(MPIEXEC), "-n", "2", str(DOLFRAC), "verify", *PROBLEMS, "--json-only"])
     rows = _json_rows(proc.stdout)
     via = "cli"
@@ -118,8 +178,7 @@ driver.run_case(parse_case(json.load(open(sys.argv[1]))), sys.argv[2], progress=
 def test_wellbore_hydraulic_run_is_rank_independent(tmp_path):
     """The fluid-driven run from a meshed wellbore (fluid dofs on rank 0, the wall
     load column, the Δt search) gives the serial pressure history on 2 ranks."""
-    if MPI.COMM_WORLD.size > 1 or not MPIEXEC.exists():
-        pytest.skip("launches its own mpiexec")
+    _require("mpiexec")
     sys.path.insert(0, str(Path(__file__).parent))
     from test_hydraulic import _wellbore_case
 
