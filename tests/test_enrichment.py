@@ -502,9 +502,19 @@ SHORT = [[0.15, 0.06], [0.22, 0.07]]  # 0.07 m long, inside one cell of side 0.2
 
 @pytest.fixture(scope="module")
 def short_solve(tension_model):
+    """Nearly all of this set-up is JIT: two tip slots make the cut-cell Jacobian a
+    ~4 MB C file (10 fields, 60 dofs a cell) that no other test compiles, and gcc -O2
+    takes ~7 min over it on a 2-core machine, -O0 ~25 s. The forms are assembled on a
+    handful of cut cells, so they are compiled at -O0 here (solve + SIFs: ~0.5 s)."""
+    from dolfinx import jit
+
+    flags = jit.DOLFINX_DEFAULT_JIT_OPTIONS["cffi_extra_compile_args"]
     c = Crack(SHORT)
-    st = tension_model.solve(enr.Geometry([c]))
-    return c, st, tension_model.sifs(st)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(jit.DOLFINX_DEFAULT_JIT_OPTIONS, "cffi_extra_compile_args", (["-O0", "-g0"], flags[1]))
+        st = tension_model.solve(enr.Geometry([c]))
+        sifs = tension_model.sifs(st)
+    return c, st, sifs
 
 
 def test_two_tips_in_one_cell(short_solve):
