@@ -4,6 +4,11 @@
 #   make bench  timing benchmark (results/bench.json)
 #   make clean  remove generated results and build/test caches (keeps the virtualenv)
 #   make distclean  clean, and remove the virtualenv too
+#   make venv DOLFINX=system [PYTHON=...]  a virtualenv on your own DOLFINx (no wheel):
+#               --system-site-packages from the Python that imports dolfinx >= 0.10;
+#               make test / make demo then use it (the choice is kept in the virtualenv)
+#   make test-debian-sid  the default suite against Debian sid's python3-dolfinx in a
+#               chroot (root, debootstrap, network to a Debian mirror; SID_ROOT=...)
 
 VENV ?= .venv
 DEMO ?= demos/panel_crack_to_cavity.py
@@ -14,13 +19,58 @@ BENCH_ARGS ?=
 
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.dolfrac-installed
+# Which DOLFINx the virtualenv uses: wheel (default: the `wheels` extra) or system (the
+# DOLFINx of an existing Python, seen through --system-site-packages). An existing
+# virtualenv keeps the one it was made with (recorded in $(MODE)).
+MODE := $(VENV)/.dolfrac-dolfinx
+DOLFINX ?= $(or $(shell cat $(MODE) 2>/dev/null),wheel)
+PYTHON ?=
 
-.PHONY: venv demo test bench clean distclean
+ifeq ($(filter $(DOLFINX),wheel system),)
+$(error DOLFINX=$(DOLFINX): use DOLFINX=wheel (the default, the binary wheel) or DOLFINX=system (your own DOLFINx))
+endif
+
+.PHONY: venv demo test bench clean distclean test-debian-sid
+
+# An existing virtualenv made for the other DOLFINX is not converted.
+define check_mode
+	@recorded="$$(cat "$(MODE)" 2>/dev/null || echo wheel)"; \
+	if [ -x "$(PY)" ] && [ "$$recorded" != "$(DOLFINX)" ]; then \
+	    echo "$(VENV) was made with DOLFINX=$$recorded, not DOLFINX=$(DOLFINX): remove it (make distclean) or pick another VENV=..." >&2; \
+	    exit 1; \
+	fi
+endef
 
 venv: $(STAMP)
+	$(check_mode)
 
+ifeq ($(DOLFINX),system)
+# Your own DOLFINx: the first candidate of scripts/find-python that imports dolfinx (or
+# PYTHON=...); only the `test` extra is installed, pip takes what is already there.
+$(STAMP): pyproject.toml
+	$(check_mode)
+	@set -e; \
+	if [ ! -x "$(PY)" ]; then \
+	    if [ -n "$(PYTHON)" ]; then py="$(PYTHON)"; \
+	    else py="$$(scripts/find-python --import dolfinx)" || { \
+	        echo "no Python with DOLFINx found: install it (README: Install with your own DOLFINx) or give PYTHON=/path/to/python" >&2; exit 1; }; \
+	    fi; \
+	    "$$py" -c 'import sys; sys.exit(sys.version_info < (3, 12))' || { \
+	        echo "$$py is Python $$("$$py" -c 'import platform; print(platform.python_version())'); dolfrac needs >= 3.12" >&2; exit 1; }; \
+	    "$$py" -c 'import re, sys, dolfinx; v = tuple(map(int, re.findall(r"\d+", dolfinx.__version__)[:2])); sys.exit(v < (0, 10))' || { \
+	        echo "$$py: no DOLFINx >= 0.10 ($$("$$py" -c 'import dolfinx; print("found", dolfinx.__version__)' 2>&1 | tail -n 1))" >&2; exit 1; }; \
+	    echo "creating $(VENV) with $$py --system-site-packages (DOLFINx $$("$$py" -c 'import dolfinx; print(dolfinx.__version__)'))"; \
+	    "$$py" -m venv --system-site-packages "$(VENV)" || { \
+	        echo "$$py -m venv failed (Debian/Ubuntu: apt-get install python3-venv)" >&2; exit 1; }; \
+	    echo system > "$(MODE)"; \
+	fi
+	$(PY) -m pip install -e ".[test]"
+	@$(PY) -c 'import dolfinx, petsc4py, mpi4py, dolfrac; print("dolfrac on DOLFINx", dolfinx.__version__, "from", dolfinx.__file__)'
+	@touch $@
+else
 # Re-run the install when pyproject.toml changes; `pip install -e` keeps sources live.
 $(STAMP): pyproject.toml
+	$(check_mode)
 	@set -e; \
 	if [ ! -x "$(PY)" ]; then \
 	    py="$$(scripts/find-python)"; \
@@ -34,6 +84,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --upgrade pip
 	$(PY) -m pip install -e ".[wheels,test]"
 	@touch $@
+endif
 
 demo: venv
 	$(PY) $(DEMO) --out $(DEMO_OUT)
@@ -50,6 +101,10 @@ bench: venv
 clean:
 	rm -rf results build dist *.egg-info .pytest_cache
 	find . -path ./$(VENV) -prune -o -type d -name __pycache__ -prune -exec rm -rf {} +
+
+# Debian sid's python3-dolfinx in a chroot (scripts/debian-sid-test; root). Not part of CI.
+test-debian-sid:
+	PYTEST_TIMEOUT=$(PYTEST_TIMEOUT) scripts/debian-sid-test $(PYTEST_ARGS)
 
 distclean: clean
 	rm -rf $(VENV)
