@@ -46,7 +46,16 @@ venv: $(STAMP)
 
 ifeq ($(DOLFINX),system)
 # Your own DOLFINx: the first candidate of scripts/find-python that imports dolfinx (or
-# PYTHON=...); only the `test` extra is installed, pip takes what is already there.
+# PYTHON=...); only the `test` extra is installed. When the Python already imports every
+# requirement (Debian's or conda's packages) and has setuptools >= 64, pip needs no index:
+# `--no-deps --no-build-isolation` (pip would otherwise re-resolve the system packages'
+# own metadata against the index); else pip fetches what is missing into the venv.
+MISSING_REQS := import importlib.util as u, re, sys, tomllib; \
+    p = tomllib.load(open("pyproject.toml", "rb"))["project"]; \
+    reqs = p["dependencies"] + p["optional-dependencies"]["test"]; \
+    miss = [r for r in reqs if u.find_spec(re.split(r"[^A-Za-z0-9_.-]", r)[0].replace("-", "_")) is None]; \
+    miss += [] if int(__import__("setuptools").__version__.split(".")[0]) >= 64 else ["setuptools>=64"]; \
+    print(" ".join(miss))
 $(STAMP): pyproject.toml
 	$(check_mode)
 	@set -e; \
@@ -64,7 +73,14 @@ $(STAMP): pyproject.toml
 	        echo "$$py -m venv failed (Debian/Ubuntu: apt-get install python3-venv)" >&2; exit 1; }; \
 	    echo system > "$(MODE)"; \
 	fi
-	$(PY) -m pip install -e ".[test]"
+	@set -e; missing="$$($(PY) -c '$(MISSING_REQS)' 2>/dev/null || echo '(check failed)')"; \
+	if [ -z "$$missing" ]; then \
+	    echo "$(PY) -m pip install --no-deps --no-build-isolation -e . (every requirement is there)"; \
+	    $(PY) -m pip install --no-deps --no-build-isolation -e .; \
+	else \
+	    echo "$(PY) -m pip install -e \".[test]\" (missing: $$missing)"; \
+	    $(PY) -m pip install -e ".[test]"; \
+	fi
 	@$(PY) -c 'import dolfinx, petsc4py, mpi4py, dolfrac; print("dolfrac on DOLFINx", dolfinx.__version__, "from", dolfinx.__file__)'
 	@touch $@
 else
