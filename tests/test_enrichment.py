@@ -503,9 +503,10 @@ SHORT = [[0.15, 0.06], [0.22, 0.07]]  # 0.07 m long, inside one cell of side 0.2
 @pytest.fixture(scope="module")
 def short_solve(tension_model):
     """Nearly all of this set-up is JIT: two tip slots make the cut-cell Jacobian a
-    ~4 MB C file (10 fields, 60 dofs a cell) that no other test compiles, and gcc -O2
-    takes ~7 min over it on a 2-core machine, -O0 ~25 s. The forms are assembled on a
-    handful of cut cells, so they are compiled at -O0 here (solve + SIFs: ~0.5 s)."""
+    ~4 MB C file (10 fields, 60 dofs a cell) that no other test compiles. With an empty
+    JIT cache the fixture took 498 s at gcc -O2 on a 2-core machine, 44 s at -O0 (solve +
+    SIFs themselves: ~0.5 s; same K_I to the last digit). The forms are assembled on a
+    handful of cut cells, so they are compiled at -O0 here."""
     from dolfinx import jit
 
     flags = jit.DOLFINX_DEFAULT_JIT_OPTIONS["cffi_extra_compile_args"]

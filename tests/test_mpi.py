@@ -7,9 +7,10 @@ this file with test_verification.py costs only the 2-rank run.
 ``mpiexec`` and the ``dolfrac`` console script are taken from ``$DOLFRAC_MPIEXEC`` and
 ``$DOLFRAC_CLI`` (a path or a name on PATH) if set, else from next to ``sys.executable``
 (a virtualenv's bin), else from PATH (``shutil.which``: Debian's pip puts ``dolfrac`` in
-/usr/local/bin), else from the base Python's bin (a venv on a conda env). If one is missing the tests fail and say how to point at it;
-``DOLFRAC_SKIP_MPI=1`` skips them instead. As root under Open MPI, its run-as-root
-variables are set for the launched ``mpiexec``."""
+/usr/local/bin), else from the base Python's bin (a venv on a conda env). If one is
+missing the tests fail and say how to point at it; ``DOLFRAC_SKIP_MPI=1`` skips them
+instead. As root under Open MPI, its run-as-root variables are set for the launched
+``mpiexec``."""
 
 from __future__ import annotations
 
