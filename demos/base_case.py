@@ -40,7 +40,6 @@ Exit status 1 if a run fails (what was computed is kept, see the message).
 """
 
 import argparse
-import csv
 import json
 import sys
 from pathlib import Path
@@ -60,11 +59,6 @@ def _with_steps(case, n: int):
     return case.model_copy(update={"propagation": case.propagation.model_copy(update={"max_steps": n})})
 
 
-def _rows(path: Path) -> list[dict]:
-    with path.open() as f:
-        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
-
-
 def _path(out: Path) -> np.ndarray:
     """The HF polyline (n, 2) of the last solved step (``steps/state_XXXX.json``)."""
     last = sorted((out / "steps").glob("state_*.json"))[-1]
@@ -75,8 +69,8 @@ def _path(out: Path) -> np.ndarray:
 VARIANTS = {"two_wing": ("base_case.toml", "base_case_no_cavity.toml"),
             "one_wing": ("base_case_one_wing.toml", "base_case_one_wing_no_cavity.toml")}
 LABEL = {"two_wing": "two wings", "one_wing": "one wing", "cavity": "cavity", "no_cavity": "no cavity"}
-SUMMARY_KEYS = ("status", "steps", "stopped", "time_s", "tip_asymptote", "K_m", "max_volume_balance_error",
-                "newton_iterations", "dt_search_solves", "kink_corrections", "tips", "error")
+SUMMARY_KEYS = ("status", "stop_reason", "steps", "time_s", "tip_asymptote", "K_m", "max_volume_balance_error",
+                "newton_iterations", "dt_search_solves", "kink_corrections", "held_steps", "tips")
 
 
 def _run_variant(variant: str, out: Path, max_steps, plot_only: bool, say) -> tuple[dict, list[str]]:
@@ -119,7 +113,7 @@ def main(argv=None) -> dict:
     for v in variants:
         summaries[v], f = _run_variant(v, args.out, args.max_steps, args.plot_only, say)
         failed += f
-    runs = {(v, n): _rows(args.out / v / n / "pressure.csv") for v in summaries for n in summaries[v]
+    runs = {(v, n): io.read_table(args.out / v / n / "pressure.csv") for v in summaries for n in summaries[v]
             if (args.out / v / n / "pressure.csv").exists()}
     if comm.rank == 0 and runs:
         label = {k: f"{LABEL[k[0]]}, {LABEL[k[1]]}" for k in runs}

@@ -86,9 +86,9 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from dolfrac import analytic, io, plot, verification, xfem
+from dolfrac import analytic, driver, io, plot, verification, xfem
 from dolfrac.forms.elasticity import cut_measures, opening
-from dolfrac.models.hydraulic import moving_start, propagate
+from dolfrac.models.hydraulic import initial_state, moving_start
 from dolfrac.propagation import advance as adv
 from dolfrac.solver import SolveError
 from dolfrac.xfem import fields
@@ -138,7 +138,8 @@ def build(h: float, regime: str, final_half_length: float, tip: str):
 
 # ## One row per step
 #
-# ``propagate`` reports, per step, the time t at which the current crack is critical, the
+# The run loop (``dolfrac.driver``) reports, per step (pressure.csv rows), the time t at
+# which the current crack is critical, the
 # total length (both wings), p and w at the injection point and the volumes. To each row
 # the demo adds the half-length l = length/2 (the mean of the two wings), the closed
 # form at the same t and the signed relative errors value/reference − 1.
@@ -169,9 +170,9 @@ def worst_errors(rows: list[dict]) -> dict:
 # asymptote both advance, in proportion to their speeds.
 
 
-def tip_columns(rec: dict) -> dict:
+def tip_columns(solved) -> dict:
     out = {}
-    for s, r in zip(rec["sifs"], rec["tip_ratios"]):
+    for s, r in zip(solved.sifs, solved.ratios):
         side = "left" if s["end"] == 0 else "right"
         out[f"x_{side}"] = s["position"][0]
         out[f"ratio_{side}"] = float(r)
@@ -182,14 +183,16 @@ def tip_columns(rec: dict) -> dict:
 #
 # The lubrication equation conserves the volume of the discrete aperture w = [[u]]·n
 # on the HF facets of the cut mesh: summed over all fluid nodes (the pressure hats sum
-# to one along the crack), Eq. (6) says ∫_Γ w dΓ = Q0 t exactly. ``propagate`` measures
-# the stored volume from point samples of the aperture (which also carry the old volume
-# into the next step); the demo assembles ∫_Γ w dΓ as a form as well, so that the CSV
-# shows both balances (``balance_error`` and ``balance_error_form``).
+# to one along the crack), Eq. (6) says ∫_Γ w dΓ = Q0 t exactly. The run loop measures
+# the stored volume from the opening at the Gauss points of the crack facets, exactly
+# as the forms integrate it (``xfem.evaluate.crack_traces``; it also carries the old
+# volume into the next step); the demo assembles ∫_Γ w dΓ as a form as well, so that
+# the CSV shows both balances (``balance_error`` and ``balance_error_form``), equal to
+# round-off.
 
 
-def stored_volume_form(rec: dict) -> float:
-    es, w = rec["es"], rec["state"].w
+def stored_volume_form(solved) -> float:
+    es, w = solved.es, solved.state.w
     _, _, dS = cut_measures(es)
     aperture = opening(fields.jump(es, w), ufl.FacetNormal(es.cmesh)("+"))
     V = fem.assemble_scalar(fem.form(aperture * dS(xfem.HF_FACE)))
@@ -256,31 +259,32 @@ def main(argv=None) -> dict:
     t_start = time.perf_counter()
     md, hm, geo = build(args.h, args.regime, final_l, args.tip)
     obstacles = adv.Obstacles(md.bounds, [], [])
-    fs = moving_start(hm, geo, obstacles, args.increment) if moving else None
+    fs = moving_start(hm, geo, obstacles, args.increment) if moving else initial_state(hm, geo)
     csv_path = args.out / "kgd.csv"
     rows: list[dict] = []
     clock = [time.perf_counter()]
 
     # After every step: add the closed form, the errors and the wall time of the step
     # (mesh cut, enriched space, all trial Newton solves, SIFs), and rewrite the CSV.
-    def on_step(step: int, rec: dict, row: dict) -> None:
+    def on_step(solved, recorder) -> None:
         now = time.perf_counter()
-        stored = stored_volume_form(rec)
-        rows.append({**with_reference(row, args.regime), **tip_columns(rec), "stored_form": stored,
+        row = recorder.step_rows[-1]
+        stored = stored_volume_form(solved)
+        rows.append({**with_reference(row, args.regime), **tip_columns(solved), "stored_form": stored,
                      "balance_error_form": (row["injected"] - stored - row["leaked"]) / row["injected"],
                      "wall_s": now - clock[0]})
         clock[0] = now
         io.write_table(csv_path, rows, comm)
         r = rows[-1]
-        say(f"step {step:3d}  t = {r['t']:.4g} s  l = {r['l']:.3f} m ({r['err_l']:+.2%})  "
+        say(f"step {solved.step:3d}  t = {r['t']:.4g} s  l = {r['l']:.3f} m ({r['err_l']:+.2%})  "
             f"w(0) = {1e3 * r['w_inj']:.4g} mm ({r['err_w0']:+.2%})  "
             f"p(0) = {r['p_inj'] / 1e6:.4g} MPa ({r['err_p0']:+.2%})  "
             f"{r['dt_trials']} trials, {r['newton']} Newton its, {r['wall_s']:.1f} s")
 
     status, error = "completed", None
     try:
-        propagate(hm, geo, obstacles, args.increment, args.steps, on_step=on_step,
-                  fs=fs, dt0=0.1 * fs.t if fs else 1.0)
+        strategy = driver.FluidDriven(hm, args.increment, fs, dt0=0.1 * fs.t if moving else 1.0)
+        driver.run(driver.Setup(hm.el, geo, obstacles, args.increment, args.steps), strategy, on_step=on_step)
     except SolveError as exc:
         status, error = "failed", str(exc)
 
@@ -323,7 +327,7 @@ def main(argv=None) -> dict:
         say(f"{name:<10} {worst[name]:>27.2%} {summary['final_rel_error'][name]:>11.2%} "
             f"{c['tolerance'][name]:>10.0%}")
     say(f"volume balance, max |injected − stored|/injected: {summary['max_balance_error']:.2e} "
-        f"(stored from aperture samples), {summary['max_balance_error_form']:.2e} (∫ w dΓ assembled)")
+        f"(stored from the facet traces), {summary['max_balance_error_form']:.2e} (∫ w dΓ assembled)")
     say(f"wall time {wall:.1f} s ({summary['wall_time_s']['per_step_mean']:.1f} s per step); "
         f"output in {args.out}")
     return summary

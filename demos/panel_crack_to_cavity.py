@@ -30,6 +30,7 @@ from pathlib import Path
 
 import dolfrac  # noqa: F401  (imports dolfinx_solver first when present)
 from dolfrac import driver, plot
+from dolfrac.driver import loop
 from dolfrac.case import load_case
 
 HERE = Path(__file__).parent
@@ -50,7 +51,7 @@ def main(argv=None) -> dict:
     # Fig. 7: rebuild the last step from its saved geometry and draw u_y, deformed x200
     setup = driver.build(case)
     last = sorted((args.out / "steps").glob("state_*.json"))[-1]
-    driver.load_geometry(last, setup.geometry)
+    loop.load_geometry(last, setup.geometry)
     state = setup.model.solve(setup.geometry)
     plot.plot_state(setup.model, state, args.out / "displacement.png", field="uy", scale=200.0,
                     title=f"vertical displacement, step {summary['steps']} (deformation x200)")

@@ -87,7 +87,7 @@ MAX_CRACK_POINTS = 10_000  # points per crack polyline, and of all cracks togeth
 MAX_ISSUES_SHOWN = 50  # lines of a CaseError message (all are kept in ``issues``)
 
 # What a restart state (driver.save_geometry) must hold; extra keys are allowed.
-STATE_KEYS = ("step", "cracks", "penetrated")
+STATE_KEYS = ("step", "kind", "cracks", "penetrated", "strategy", "kinks", "kink_corrections")
 STATE_CRACK_KEYS = ("points", "tip_start", "tip_end", "kind", "state")
 TIP_STATES = ("active", "none", "penetrated", "left-domain")
 
@@ -1299,6 +1299,9 @@ def validate_state(case: Case, data) -> None:
     if missing:
         raise fail(missing)
     issues = []
+    if data["kind"] != case.kind:
+        issues.append((("kind",), f"is the state of a {_show(data['kind'])} run, not of this "
+                                  f"{case.kind!r} case"))
     step, max_steps = data["step"], case.propagation.max_steps
     if not (_is_int(step) and 0 <= step <= max_steps):
         issues.append((("step",), f"must be an integer from 0 to propagation.max_steps = "

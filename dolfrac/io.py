@@ -268,6 +268,21 @@ def _plain(obj):
     return obj
 
 
+def read_table(path: Path) -> list[dict]:
+    """The rows of a CSV written by ``write_table``: numbers as floats, empty cells as
+    None, anything else as the text."""
+    def value(v: str):
+        if v == "":
+            return None
+        try:
+            return float(v)
+        except ValueError:
+            return v
+
+    with Path(path).open(newline="") as f:
+        return [{k: value(v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
 def write_table(path: Path, rows: list[dict], comm: MPI.Comm = MPI.COMM_WORLD) -> Path:
     """CSV with a header (the union of the keys, in order of first appearance) of
     flat dict rows; missing values are empty. Rank 0 writes (atomically)."""

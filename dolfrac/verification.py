@@ -203,11 +203,13 @@ def kink() -> Iterator[dict]:
 
 
 def kgd_setup(h, mu, Q, K_IC, C_L=0.0, band=2.0, tip="lefm"):
-    """Bi-wing KGD: a 1 m crack along y = 0 fed at its centre, in a 20 m square
-    meshed at 0.25 m and at ``h`` in a 1 m wide band |x| ≤ ``band``, no far field,
-    rigid motion removed at the bottom corners; ``tip``: the propagation condition
-    (``asymptote.TipCondition``). Returns (mesh data, HydraulicModel, geometry)."""
+    """Bi-wing KGD: a 1 m crack along y = 0 fed at its centre at the total rate Q
+    (m²/s, both wings), in a 20 m square meshed at 0.25 m and at ``h`` in a 1 m wide
+    band |x| ≤ ``band``, no far field, rigid motion removed at the bottom corners;
+    ``tip``: the propagation condition (``asymptote.TipCondition``). Returns (mesh
+    data, HydraulicModel, geometry)."""
     from dolfrac.models.hydraulic import Fluid, HydraulicModel
+    from dolfrac.models.injection import Injection, Schedule
     from dolfrac.propagation.asymptote import TipCondition
 
     md = meshing.build("plate", width=20.0, height=20.0, h=0.25,
@@ -215,18 +217,24 @@ def kgd_setup(h, mu, Q, K_IC, C_L=0.0, band=2.0, tip="lefm"):
     model = ElasticModel(md, Material(E, NU, K_IC), Loads(),
                          [Constraint((0, 1), point=(-10.0, -10.0)), Constraint((1,), point=(10.0, -10.0))])
     geo = xfem.Geometry([Crack([[-0.5, 0.0], [0.5, 0.0]])])
-    return md, HydraulicModel(model, Fluid(mu, Q, C_L), 0, (0.0, 0.0), tip=TipCondition(tip)), geo
+    hm = HydraulicModel(model, Fluid(mu, C_L), [Injection("inj", (0.0, 0.0), 0, Schedule.constant(Q))], geo,
+                        tip=TipCondition(tip))
+    return md, hm, geo
 
 
 def _kgd_run(h, steps, mu, Q, K_IC, C_L=0.0, increment=0.1, tip="lefm", moving=False):
-    """``moving``: from the M-vertex at l = 0.5 m, both tips one increment further
-    (``hydraulic.moving_start``), not from a closed crack at t = 0."""
-    from dolfrac.models.hydraulic import moving_start, propagate
+    """The pressure.csv rows of a KGD run (``kgd_setup``). ``moving``: from the M-vertex
+    at l = 0.5 m, both tips one increment further (``hydraulic.moving_start``), not from
+    a closed crack at t = 0."""
+    from dolfrac import driver
+    from dolfrac.models.hydraulic import initial_state, moving_start
 
     md, hm, geo = kgd_setup(h, mu, Q, K_IC, C_L, tip=tip, band=max(2.0, 0.5 + (steps + 1) * increment + 0.4))
     obstacles = adv.Obstacles(md.bounds, [], [])
-    fs = moving_start(hm, geo, obstacles, increment) if moving else None
-    return propagate(hm, geo, obstacles, increment, steps, fs=fs, dt0=0.1 * fs.t if fs else 1.0)
+    fs = moving_start(hm, geo, obstacles, increment) if moving else initial_state(hm, geo)
+    strategy = driver.FluidDriven(hm, increment, fs, dt0=0.1 * fs.t if moving else 1.0)
+    _, rec = driver.run(driver.Setup(hm.el, geo, obstacles, increment, steps), strategy)
+    return rec.step_rows
 
 
 def _kgd_rows(case, rows, reference, tolerances, Km, t0) -> Iterator[dict]:

@@ -509,8 +509,9 @@ def test_petsc_options_from_the_command_line():
 
 # ----------------------------------------------------------------------- restart states
 def state_of(case, step=3):
-    """A restart state as driver.save_geometry writes it, for ``case``'s cracks grown a bit."""
-    return {"step": step,
+    """A restart state as the run loop writes it (``driver.loop.Recorder.save_state``), for
+    ``case``'s cracks grown a bit."""
+    return {"step": step, "kind": case.kind, "strategy": {}, "kinks": [], "kink_corrections": 0,
             "cracks": [{"points": [list(p) for p in c.points] + [[c.points[-1][0] + 0.1, c.points[-1][1]]],
                         "tip_start": True, "tip_end": True, "kind": c.kind, "state": ["active", "active"]}
                        for c in case.crack],
@@ -530,7 +531,8 @@ def test_valid_state_and_extra_keys():
 
 
 @pytest.mark.parametrize("edit, message", [
-    (lambda s: s.pop("penetrated"), "penetrated: required (a restart state has step, cracks, penetrated)"),
+    (lambda s: s.pop("penetrated"), "penetrated: required (a restart state has step, kind, cracks, penetrated, strategy, kinks, "
+                                   "kink_corrections)"),
     (lambda s: s.pop("step"), "step: required"),
     (lambda s: s["cracks"][0].pop("state"), "cracks[0].state: required"),
     (lambda s: s.update(step=9), "step: must be an integer from 0 to propagation.max_steps = 8 (got 9)"),

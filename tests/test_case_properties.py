@@ -124,7 +124,7 @@ def test_arbitrary_values_validate_or_raise_case_error(data):
 
 
 def valid_state():
-    return {"step": 2,
+    return {"step": 2, "kind": "propagation", "strategy": {}, "kinks": [], "kink_corrections": 0,
             "cracks": [{"points": [[-0.6, 0.0], [-0.5, 0.0], [0.5, 0.0], [0.6, 0.0]], "tip_start": True,
                         "tip_end": True, "kind": "HF", "state": ["active", "active"]},
                        {"points": [[-1.0, 1.0], [1.0, 1.0]], "tip_start": True, "tip_end": True,

@@ -263,7 +263,7 @@ def test_restart_file_problems(tmp_path, driver_calls):
     case = tmp_path / "prop.toml"
     case.write_text(PROPAGATION)
     state = tmp_path / "state.json"
-    good = {"step": 2, "cracks": [{"points": [[-1.1, 0.0], [1.0, 0.0], [1.1, 0.0]], "tip_start": True,
+    good = {"step": 2, "kind": "propagation", "strategy": {}, "kinks": [], "kink_corrections": 0, "cracks": [{"points": [[-1.1, 0.0], [1.0, 0.0], [1.1, 0.0]], "tip_start": True,
                                    "tip_end": True, "kind": "HF", "state": ["active", "active"]}],
             "penetrated": []}
     fifo = tmp_path / "fifo"

@@ -6,7 +6,6 @@ Accuracy against the closed form is the business of the verification case ``kgd-
 not of this test.
 """
 
-import csv
 import importlib.util
 import json
 from pathlib import Path
@@ -14,6 +13,7 @@ from pathlib import Path
 import pytest
 
 import dolfrac  # noqa: F401
+from dolfrac import io
 
 DEMO = Path(__file__).parents[1] / "demos" / "kgd.py"
 H, STEPS, INCREMENT = 0.05, 3, 0.1
@@ -51,8 +51,7 @@ def test_kgd_demo_writes_outputs(kgd_run):
 
 
 def _rows(out):
-    with (out / "kgd.csv").open() as f:
-        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+    return io.read_table(out / "kgd.csv")
 
 
 def test_kgd_demo_volume_balance(kgd_run):

@@ -38,7 +38,8 @@ def test_panel_demo_smoke(tmp_path):
 def test_base_case_demo_smoke(tmp_path):
     """One step of each Section 4.1 run (one- and two-winged, with and without the
     cavity): the outputs of Figs. 13-14 are written, the volume balance is exact, the
-    universal tip asymptote was chosen (K_m = 0.41), the one-winged HF has one tip and,
+    universal tip asymptote was chosen (K_m = 0.41 two-winged, 0.34 one-winged: the
+    two-wing rate is 2 Q_inj), the one-winged HF has one tip and,
     as in Fig. 14, the wellbore pressure is higher with the cavity (its compressive
     stress concentration squeezes the HF line) than without it."""
     s = _load("base_case").main(["--out", str(tmp_path), "--max-steps", "1"])
@@ -47,7 +48,9 @@ def test_base_case_demo_smoke(tmp_path):
         for run in ("cavity", "no_cavity"):
             r = runs[run]
             assert r["status"] == "completed" and r["steps"] == 1
-            assert r["tip_asymptote"] == "universal" and r["K_m"] == pytest.approx(0.41, abs=0.01)
+            # K_m of the two-wing rate: Q_inj into two wings, 2 Q_inj into one (K_m ∝ Q^(−¼))
+            Km = 0.41 * (2.0 ** -0.25 if variant == "one_wing" else 1.0)
+            assert r["tip_asymptote"] == "universal" and r["K_m"] == pytest.approx(Km, abs=0.01)
             assert r["max_volume_balance_error"] < 1e-6
             assert len(r["tips"]) == (1 if variant == "one_wing" else 2)
             for f in ("pressure.csv", "tips.csv", "field.png", "fields.xdmf"):

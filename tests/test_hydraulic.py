@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 import dolfrac  # noqa: F401
-from dolfrac import driver
+from dolfrac import driver, io
 from dolfrac.case import parse_case
 
 
@@ -31,8 +31,9 @@ def test_kgd_case_runs_with_exact_volume_balance(tmp_path):
     s = driver.run_case(_kgd_case("kgd_small"), tmp_path, progress=False)
     assert s["status"] == "completed" and s["steps"] == 2
     assert s["max_volume_balance_error"] < 1e-6
-    rows = (tmp_path / "pressure.csv").read_text().splitlines()
-    assert rows[0].startswith("step,t,dt,p_inj") and len(rows) == 4
+    rows = io.read_table(tmp_path / "pressure.csv")
+    assert len(rows) == 3 and {"step", "t", "dt", "p_inj", "w_inj", "balance_error", "dt_outcome"} <= set(rows[0])
+    assert s["stop_reason"] == "step limit (2)"
     assert all(t["state"] == "active" for t in s["tips"])
     assert {t["end"] for t in s["tips"]} == {0, 1}
     # each step the critical tip (and any tip within 1 % of K_IC) advanced by 0.1 m
@@ -50,7 +51,8 @@ def test_impossible_case_fails_cleanly(tmp_path):
     msg = str(err.value)
     assert "step 0" in msg and "t = 0 s" in msg and "Newton failures" in msg and str(tmp_path) in msg
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["status"] == "failed" and "Newton failures" in summary["error"]
+    assert summary["status"] == "failed" and summary["stop_reason"].startswith("failed: step 0")
+    assert "Newton failures" in summary["stop_reason"]
 
 
 def test_mass_balance_control(tmp_path):
@@ -67,8 +69,8 @@ def test_mass_balance_control(tmp_path):
     assert s["status"] == "completed" and s["control"] == "mass-balance"
     assert s["max_volume_balance_error"] < 1e-9
     assert sorted(abs(t["position"][0]) for t in s["tips"]) == pytest.approx([0.8, 0.8], abs=1e-3)
-    lines = (tmp_path / "pressure.csv").read_text().splitlines()
-    rows = [dict(zip(lines[0].split(","), map(float, r.split(",")))) for r in lines[1:]]
+    rows = io.read_table(tmp_path / "pressure.csv")
+    assert [r["dt_outcome"] for r in rows] == ["critical"] + ["mass-balance"] * 3
     p0 = rows[0]["p_inj"]
     assert all(r["p_inj"] == pytest.approx(p0, rel=0.01) for r in rows)
     ratios = [r["tip_ratio"] for r in rows]
@@ -151,12 +153,9 @@ def test_local_symmetry_turns_an_overshooting_kink():
     """A kink α = 40° after K_II,prev = −3 that leaves K_II = +1 at the new tip is turned
     to α* = 40°·3/4 = 30° about the segment start (same length); a K_II of the same
     sign, or one below 10 % of K_I, leaves the tip alone."""
-    from types import SimpleNamespace
-
     import numpy as np
 
     from dolfrac import xfem
-    from dolfrac.models.hydraulic import _local_symmetry
     from dolfrac.propagation import advance as adv
     from dolfrac.xfem.geometry import Crack
 
@@ -164,18 +163,14 @@ def test_local_symmetry_turns_an_overshooting_kink():
     a = np.radians(40.0)
     tip_x = start + L * np.array([np.cos(a), np.sin(a)])
     geo = xfem.Geometry([Crack([[-0.5, 0.0], start, tip_x], tip_start=False)])
-    hm = SimpleNamespace(k=0)
     obstacles = adv.Obstacles((-5.0, -5.0, 5.0, 5.0), [], [])
-    es = SimpleNamespace(tips=geo.tips(), tip_h=[0.05])
-    kinks = {1: (a, -3e6, start, d, L)}
-    rec = {"es": es, "sifs": [{"KI": 5e6, "KII": 1e6}]}
-    assert _local_symmetry(hm, geo, rec, kinks, obstacles)
+    kinks = {(0, -1): adv.Kink(a, -3e6, start, d, L)}
+    assert adv.local_symmetry(geo, geo.tips(), [{"KI": 5e6, "KII": 1e6}], kinks, obstacles, [0.05]) == 1
     new = geo.cracks[0].points[-1]
     assert np.degrees(np.arctan2(*(new - start)[::-1])) == pytest.approx(30.0, abs=1e-9)
     assert np.linalg.norm(new - start) == pytest.approx(L, rel=1e-12)
     for KII in (-1e6, 0.4e6):  # same sign; below 10 % of K_I
-        rec = {"es": SimpleNamespace(tips=geo.tips(), tip_h=[0.05]), "sifs": [{"KI": 5e6, "KII": KII}]}
-        assert not _local_symmetry(hm, geo, rec, kinks, obstacles)
+        assert adv.local_symmetry(geo, geo.tips(), [{"KI": 5e6, "KII": KII}], kinks, obstacles, [0.05]) == 0
 
 
 def test_moving_start_from_a_wellbore(tmp_path):

@@ -26,6 +26,8 @@ from pathlib import Path
 import pytest
 from mpi4py import MPI
 
+from dolfrac import io
+
 pytestmark = pytest.mark.mpi
 
 PROBLEMS = ["griffith", "sneddon", "kirsch"]
@@ -192,8 +194,7 @@ def test_wellbore_hydraulic_run_is_rank_independent(tmp_path):
         proc = _run([str(MPIEXEC), "-n", str(n), sys.executable, "-c", WELLBORE, str(tmp_path / "case.json"),
                      str(out)])
         assert proc.returncode == 0, proc.stderr[-4000:]
-        lines = (out / "pressure.csv").read_text().splitlines()
-        rows[n] = [dict(zip(lines[0].split(","), map(float, ln.split(",")))) for ln in lines[1:]]
+        rows[n] = io.read_table(out / "pressure.csv")
     assert len(rows[1]) == len(rows[2]) == 3
     for a, b in zip(rows[1], rows[2]):
         for k in ("t", "p_inj", "w_inj", "stored"):

@@ -101,9 +101,11 @@ def crack_traces(es, w: fem.Function, k: int, degree: int = 4):
     ``degree``, that of the ``dS`` measure): nothing is evaluated off the facet, so no
     point can land on the wrong side of the crack, however thin the sub-cell.
 
-    Returns (x (n, 2) points, m; w (n,) openings [[u]]·n, m, n the normal of the crack
-    polyline (positive to the left of its direction); weights (n,), m) over the facets
-    this rank owns: Σ w·weights = ∫ w dΓ of the assembled forms."""
+    Returns (x (n, 2) points, m; w (n,) openings, m; weights (n,), m) over the facets
+    this rank owns: Σ w·weights = ∫ w dΓ of the assembled forms. The opening is the
+    jump across each facet along the facet's own normal (from one of its cells into
+    the other: −n('+') of UFL), so it is positive where the faces separate, whatever
+    the orientation of the crack polyline."""
     import basix
 
     cm = es.cmesh
@@ -118,17 +120,16 @@ def crack_traces(es, w: fem.Function, k: int, degree: int = 4):
     gv = dmesh.entities_to_geometry(cm, 1, f.astype(np.int32))
     a, b = X[gv[:, 0]], X[gv[:, 1]]
     xq = (a[:, None] + (b - a)[:, None] * pts[None, :, 0, None]).reshape(-1, 2)  # (nf·nq, 2)
-    weights = (np.linalg.norm(b - a, axis=1)[:, None] * wts[None, :]).ravel()
+    L = np.linalg.norm(b - a, axis=1)
+    weights = (L[:, None] * wts[None, :]).ravel()
     f2c = cm.topology.connectivity(1, 2)
     cells = np.stack([f2c.array[f2c.offsets[f]], f2c.array[f2c.offsets[f] + 1]], axis=1)  # (nf, 2)
-    _, n = es.geo.cracks[k].signed_distance_gradient(xq)  # the crack normal on the crack
-    vx = X[cm.geometry.dofmaps[0]]
-    # the side of each cell: its vertex off the facet lies left (+) or right (−) of the crack
-    off = vx[cells[:, 0]].sum(axis=1) - a - b
-    left = np.einsum("ij,ij->i", off, n.reshape(-1, nq, 2)[:, 0]) > 0
+    # the facet normal pointing into cells[:, 0]: towards its vertex off the facet
+    nu = np.stack([-(b - a)[:, 1], (b - a)[:, 0]], axis=1) / L[:, None]
+    off = X[cm.geometry.dofmaps[0][cells[:, 0]]].sum(axis=1) - a - b
+    nu *= np.sign(np.einsum("ij,ij->i", off - a, nu))[:, None]
     u = [facet_trace(es, w, np.repeat(cells[:, j], nq), xq) for j in range(2)]
-    jump = np.where(np.repeat(left, nq)[:, None], u[0] - u[1], u[1] - u[0])
-    return xq, np.einsum("ij,ij->i", jump, n), weights
+    return xq, np.einsum("ij,ij->i", u[0] - u[1], np.repeat(nu, nq, axis=0)), weights
 
 
 def facet_trace(es, w: fem.Function, cells: np.ndarray, x: np.ndarray) -> np.ndarray:

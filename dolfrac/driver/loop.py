@@ -1,0 +1,212 @@
+"""The one run loop, its outputs, and restarts.
+
+Every kind of run is the same loop over steps; only the step strategy differs
+(``strategies``: load-controlled for static and quasi-static cases, fluid-driven):
+
+1. solve the current geometry (``strategy.solve``): fields, SIFs, propagation ratios;
+2. a tip whose K_II changed sign after its last kink overshot the curving path: its
+   last segment is turned to where K_II interpolates to 0 and the step is solved again
+   (principle of local symmetry, ``advance.local_symmetry``);
+3. record the step (tips.csv, pressure.csv, SIFs per radius, ParaView fields);
+4. stop if there is a reason (``stop_reason`` in summary.json: step limit, no active
+   tip, arrested, past the cavities, failed: ...);
+5. advance the tips the strategy says (``advance.advance_tips``: kink direction of
+   Eq. (18), cut at cavities, boundaries and holes, moved off mesh edges), keep what
+   the next step needs, and save the restart state of the next step.
+
+``steps/state_XXXX.json`` (+ ``.npz`` arrays) is everything step XXXX starts from: the
+geometry, the strategy's state (the fluid state, the last Δt, the previous solution),
+the last kinks and the counters, so a run restarted from any step reproduces the rows
+of the uninterrupted run exactly (with the same number of MPI ranks).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from dolfrac import propagation as prop
+from dolfrac.driver.setup import RunError, Setup, Timer
+from dolfrac.driver.strategies import Solved, _geometry_from_json, _geometry_json
+from dolfrac.propagation import advance as adv
+from dolfrac.solver import SolveError
+
+STATE_VERSION = 2
+
+
+class Recorder:
+    """The outputs of a run: rows kept in memory (``tip_rows``, ``step_rows``) and, with
+    an output folder, tips.csv, pressure.csv, steps/sifs_XXXX.csv, the ParaView series
+    and the restart states."""
+
+    def __init__(self, out_dir: Path | None, setup: Setup, strategy, writer=None, comm=MPI.COMM_WORLD,
+                 previous: tuple[list, list] = ([], [])):
+        self.out, self.setup, self.strategy, self.writer, self.comm = out_dir, setup, strategy, writer, comm
+        self.tip_rows, self.step_rows = list(previous[0]), list(previous[1])
+        self.last: Solved | None = None
+
+    def step(self, s: Solved, lengths: np.ndarray, corrections: int, timer: Timer) -> None:
+        """Record a solved step; ``lengths``: how far (m) each tip advances after it."""
+        from dolfrac import io as dio
+
+        st = self.strategy
+        geo = self.setup.geometry
+        KI = np.array([r["KI"] for r in s.sifs])
+        KII = np.array([r["KII"] for r in s.sifs])
+        alpha = prop.kink_angle(KI, KII) if len(s.sifs) else np.empty(0)
+        Ke = prop.equivalent_sif(KI, KII, alpha) if len(s.sifs) else np.empty(0)
+        for t, (tip, r) in enumerate(zip(s.es.tips, s.sifs)):
+            row = {"step": s.step, "tip": t, "crack": tip.crack, "end": tip.end, "x": tip.position[0],
+                   "y": tip.position[1], "KI": r["KI"], "KII": r["KII"], "Ke": Ke[t],
+                   "kink_deg": np.degrees(alpha[t]), "sif_spread": r["spread"], **st.tip_columns(s, t)}
+            row["state"] = geo.cracks[tip.crack].state[0 if tip.end == 0 else 1]
+            row["advance"] = float(lengths[t])
+            self.tip_rows.append(row)
+        row = st.step_row(s)
+        if row is not None:
+            self.step_rows.append({**row, "kink_corrections": corrections})
+        self.last = s
+        if self.out is None:
+            return
+        t0 = time.perf_counter()
+        dio.write_table(self.out / "tips.csv", self.tip_rows)
+        if self.step_rows:
+            dio.write_table(self.out / "pressure.csv", self.step_rows)
+        dio.write_table(self.out / "steps" / f"sifs_{s.step:04d}.csv",
+                        [{"tip": r["tip"], **rad} for r in s.sifs for rad in r["radii"]])
+        if self.writer is not None:
+            self.writer.write(s.state, s.step, st.time(s))
+        timer.add("output", time.perf_counter() - t0)
+
+    def save_state(self, step: int, kinks: dict, corrections: int) -> None:
+        """The restart state of step ``step`` (what it starts from)."""
+        if self.out is None:
+            return
+        data, arrays = self.strategy.snapshot()
+        state = {"version": STATE_VERSION, "step": step, "kind": self.strategy.kind, "ranks": self.comm.size,
+                 **_geometry_json(self.setup.geometry), "strategy": data,
+                 "kinks": [[k, e, kk.alpha, kk.KII, list(kk.start), list(kk.direction), kk.length]
+                           for (k, e), kk in kinks.items()], "kink_corrections": corrections}
+        if self.comm.rank == 0:
+            from dolfrac import io as dio
+
+            path = self.out / "steps" / f"state_{step:04d}.json"
+            if arrays:
+                with dio.atomic_write(path.with_suffix(".npz"), "wb") as f:
+                    np.savez(f, **arrays)
+            dio.write_json(path, state)
+
+
+def load_geometry(path: Path, geo) -> dict:
+    """Replace the cracks of ``geo`` by those of a saved state (in place); returns the
+    state's data."""
+    data = json.loads(Path(path).read_text())
+    saved = _geometry_from_json(data, geo.cavities)
+    geo.cracks[:] = saved.cracks
+    geo.penetrated.clear()
+    geo.penetrated.update(saved.penetrated)
+    return data
+
+
+def load_state(path: Path, setup: Setup, strategy, comm=MPI.COMM_WORLD) -> tuple[int, dict, int]:
+    """Restore a run from ``steps/state_XXXX.json``: the geometry (in place), the
+    strategy's state; returns (step, kinks, kink corrections)."""
+    data = json.loads(Path(path).read_text())
+    if data.get("kind") != strategy.kind:
+        raise RunError(f"--restart: {path} is a state of a {data.get('kind')!r} run, not of this "
+                       f"{strategy.kind!r} case")
+    if data.get("ranks", comm.size) != comm.size:
+        raise RunError(f"--restart: {path} was written by a run on {data['ranks']} MPI ranks; restart it on as "
+                       f"many (this run has {comm.size})")
+    load_geometry(path, setup.geometry)
+    npz = Path(path).with_suffix(".npz")
+    arrays = dict(np.load(npz)) if npz.exists() else {}
+    strategy.restore(data["strategy"], arrays, setup)
+    kinks = {(int(k), int(e)): adv.Kink(a, kii, np.array(st), np.array(d), ln)
+             for k, e, a, kii, st, d, ln in data["kinks"]}
+    return int(data["step"]), kinks, int(data["kink_corrections"])
+
+
+def loop(setup: Setup, strategy, recorder: Recorder, timer: Timer | None = None, start: int = 0,
+         kinks: dict | None = None, corrections: int = 0, on_step=None) -> str:
+    """Run steps ``start``, ``start + 1``, ... until a stop reason (returned).
+    ``on_step(solved, recorder)`` sees every recorded step; a string it returns stops
+    the run with that reason."""
+    timer = timer or Timer()
+    geo, kinks = setup.geometry, dict(kinks or {})
+    step = start
+    recorder.save_state(step, kinks, corrections)
+    while True:
+        s = strategy.solve(geo, step)
+        if kinks:
+            turned = adv.local_symmetry(geo, s.es.tips, s.sifs, kinks, setup.obstacles, s.es.tip_h)
+            if turned:
+                s.destroy()
+                s = strategy.solve(geo, step)
+                corrections += turned
+        _timings(timer, s)
+        strategy.accept(s)
+        lengths = strategy.advances(s)
+        recorder.step(s, lengths, corrections, timer)
+        reason = _stop(setup, s, step, on_step and (lambda s: on_step(s, recorder))) \
+            or strategy.stop_reason(s, lengths)
+        if reason is not None:
+            return reason
+        t0 = time.perf_counter()
+        kinks = adv.advance_tips(geo, s.es.tips, s.sifs, lengths, setup.obstacles, s.es.tip_h, bg=setup.model.bg)
+        timer.add("advance", time.perf_counter() - t0)
+        strategy.carry(s)
+        s.destroy()
+        step += 1
+        recorder.save_state(step, kinks, corrections)
+
+
+def _timings(timer: Timer, s: Solved) -> None:
+    timer.add_all(s.es.timings)
+    timer.add_all(s.state.problem.timings)
+    timer.add_all(s.state.timings)
+
+
+def _stop(setup: Setup, s: Solved, step: int, on_step) -> str | None:
+    """The reasons to stop that do not depend on the strategy."""
+    if on_step is not None:
+        reason = on_step(s)
+        if reason:
+            return reason
+    geo = setup.geometry
+    states = [c.state[e] for c in geo.cracks for e in (0, 1) if c.state[e] != "none"]
+    if not any(x == "active" for x in states):
+        if not states:
+            return "static solve" if setup.max_steps == 0 else "no crack tip"
+        counts = {x: states.count(x) for x in sorted(set(states))}
+        return "no active tip: " + ", ".join(f"{n} {x}" for x, n in counts.items())
+    if step >= setup.max_steps:
+        return "static solve" if setup.max_steps == 0 else f"step limit ({setup.max_steps})"
+    return None
+
+
+def previous_rows(out_dir: Path, step: int) -> tuple[list[dict], list[dict]]:
+    """The tips.csv and pressure.csv rows of steps < ``step`` (a restart recomputes ``step``)."""
+    out = []
+    for name in ("tips.csv", "pressure.csv"):
+        path = out_dir / name
+        rows = []
+        if path.exists():
+            with open(path) as f:
+                rows = [r for r in csv.DictReader(f) if int(r["step"]) < step]
+        out.append(rows)
+    return out[0], out[1]
+
+
+def failure(exc: SolveError, recorder: Recorder, out_dir) -> str:
+    """The stop reason of a failed step, with where and what is kept."""
+    last = recorder.last
+    where = f"step {last.step + 1}" if last is not None else "step 0"
+    when = recorder.strategy.position()
+    return (f"failed: {where}{f' ({when})' if when else ''}: {exc}; residual norms {exc.history[-5:]}; results of "
+            f"the completed steps are in {out_dir} (tips.csv, pressure.csv, summary.json, steps/state_XXXX.json)")

@@ -1,0 +1,266 @@
+"""The step strategies of the run loop: what a step solves, which tips then advance,
+and what carries over to the next step. The loop itself (``loop``) is the same for
+every kind of run.
+
+- ``LoadControlled``: static solves and quasi-static growth under fixed loads. The
+  problem is linear, so every K scales with the load: the load factor
+  λ = K_IC / max K_e brings the critical tip to K_e = K_IC, and the tips with
+  λK_e within 1 % of K_IC advance by the increment.
+- ``FluidDriven``: the coupled elasticity–lubrication step of the hydraulic fractures
+  at the Δt of the time control (``models.hydraulic``); tips advance by the control's
+  rule; the fluid state (time, volumes, apertures, leak-off history) carries over.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from petsc4py import PETSc
+
+from dolfrac import propagation as prop
+from dolfrac.models.elastic import ElasticModel, State
+from dolfrac.propagation import advance as adv
+
+HOLD_LIMIT = 6  # consecutive held steps (every tip sub-critical at the longest admissible Δt) that end a run
+
+
+@dataclass
+class Solved:
+    """A solved step: its state (fields, space, problem), the SIFs and propagation
+    ratio of every tip (1: critical), which tips may grow (active ones), and the
+    strategy's own record of it."""
+
+    step: int
+    state: State
+    sifs: list[dict]
+    ratios: np.ndarray
+    can_grow: np.ndarray
+    record: object = None
+
+    @property
+    def es(self):
+        return self.state.es
+
+    def destroy(self) -> None:
+        self.state.problem.destroy()
+
+
+def _active(geo, tips) -> np.ndarray:
+    return np.array([geo.cracks[t.crack].state[0 if t.end == 0 else 1] == "active" for t in tips], dtype=bool)
+
+
+def _open(sifs) -> np.ndarray:
+    return np.array([s["KI"] > 0 for s in sifs], dtype=bool)
+
+
+class LoadControlled:
+    """Static solve (no step) and quasi-static growth under fixed loads."""
+
+    kind = "propagation"
+
+    def __init__(self, model: ElasticModel, increment: float):
+        self.model, self.increment = model, increment
+        self.timings: dict[str, float] = {}
+
+    def solve(self, geo, step: int) -> Solved:
+        state = self.model.solve(geo)
+        t0 = time.perf_counter()
+        sifs = self.model.sifs(state)
+        state.timings["SIF"] = time.perf_counter() - t0
+        KI = np.array([s["KI"] for s in sifs])
+        KII = np.array([s["KII"] for s in sifs])
+        Ke = prop.equivalent_sif(KI, KII) if len(sifs) else np.empty(0)
+        active = _active(geo, state.es.tips)
+        lam = prop.critical_load_factor(Ke[active], self.model.material.K_IC) if active.any() else np.inf
+        ratios = lam * Ke / self.model.material.K_IC if np.isfinite(lam) else np.zeros(len(Ke))
+        return Solved(step, state, sifs, ratios, active, {"load_factor": lam})
+
+    def advances(self, s: Solved) -> np.ndarray:
+        """The increment for the critical tips (never one with K_I ≤ 0: its faces would
+        interpenetrate, it has no physical growth direction here)."""
+        return np.where(adv.critical_tips(s.ratios, s.can_grow & _open(s.sifs)), self.increment, 0.0)
+
+    def accept(self, s: Solved) -> None:
+        pass
+
+    def carry(self, s: Solved) -> None:
+        pass
+
+    def time(self, s: Solved) -> float:
+        return float(s.step)
+
+    def position(self) -> str:
+        return ""
+
+    def step_row(self, s: Solved) -> dict | None:
+        return None
+
+    def tip_columns(self, s: Solved, t: int) -> dict:
+        return {"load_factor": s.record["load_factor"]}
+
+    def stop_reason(self, s: Solved, lengths: np.ndarray) -> str | None:
+        if s.can_grow.any() and not np.any(lengths > 0):
+            return "arrested: no active tip can grow (every one has K_I ≤ 0)"
+        return None
+
+    def summary(self, s: Solved) -> dict:
+        lam = s.record["load_factor"]
+        return {"load_factor": lam if np.isfinite(lam) else None}
+
+    def snapshot(self) -> tuple[dict, dict]:
+        return {}, {}
+
+    def restore(self, data: dict, arrays: dict, setup) -> None:
+        pass
+
+
+class FluidDriven:
+    """Fluid-driven growth: ``models.hydraulic.HydraulicModel.step`` at each step."""
+
+    kind = "hydraulic"
+
+    def __init__(self, hm, increment: float, fs, dt0: float, stop_past_cavities: bool = False):
+        self.hm, self.increment, self.fs, self.dt_guess = hm, increment, fs, dt0
+        self.dt_prev: float | None = None  # None: first step of the run or of an injection period
+        self.previous = None  # (space, solution) of the last step: the next first guess
+        self.stop_past_cavities = stop_past_cavities
+        self.held = 0
+        self.totals = {"solves": 0, "iterations": 0, "failures": 0}
+        self.timings: dict[str, float] = {}
+
+    def _bounds(self):
+        from dolfrac.models.injection import next_break
+        from dolfrac.propagation import timestep
+
+        t_left = next_break(self.hm.injections, self.fs.t) - self.fs.t
+        if self.dt_prev is None:
+            return timestep.Bounds.first(self.dt_guess, t_left)
+        return timestep.Bounds.after(self.dt_prev, self.hm.search, t_left)
+
+    def solve(self, geo, step: int) -> Solved:
+        es_tips = geo.tips()
+        active = _active(geo, es_tips)
+        rec = self.hm.step(geo, self.fs, self.dt_guess, active, self._bounds(), self.previous)
+        self.timings["dt search"] = self.timings.get("dt search", 0.0) + rec.search_time
+        return Solved(step, rec.state, rec.sifs, rec.ratios, active, rec)
+
+    def accept(self, s: Solved) -> None:
+        """The fluid state after the step: time, injected and leaked volumes, the new
+        apertures and the fronts of the solved geometry at the solved time."""
+        from dolfrac.models.injection import next_break
+
+        rec, fs = s.record, self.fs
+        t0, t1 = fs.t, fs.t + rec.dt
+        for inj in self.hm.injections:
+            fs.injected[inj.name] = fs.injected.get(inj.name, 0.0) + inj.schedule.volume(t0, t1)
+        for k, v in rec.leaked.items():
+            fs.leaked[k] = fs.leaked.get(k, 0.0) + v
+        fs.t = t1
+        fs.samples = rec.samples
+        for key, sig in self.hm.fronts(s.es.geo).items():
+            fs.fronts.setdefault(key, []).append((t1, sig))
+        # the step ended at a schedule breakpoint: the rates change, the next Δt starts afresh
+        brk = next_break(self.hm.injections, t0)
+        self.dt_prev = None if math.isfinite(brk) and t1 >= brk * (1 - 1e-12) else rec.dt
+        self.dt_guess = rec.dt
+        self.held = self.held + 1 if rec.outcome == "capped" else 0
+        for k in self.totals:
+            self.totals[k] += getattr(rec, k)
+
+    def advances(self, s: Solved) -> np.ndarray:
+        return self.hm.advances(s.record, s.can_grow, self.increment)
+
+    def carry(self, s: Solved) -> None:
+        if self.previous is not None:
+            self.previous[1].destroy()
+        self.previous = (s.es, s.state.problem.x.copy())
+
+    def time(self, s: Solved) -> float:
+        return self.fs.t
+
+    def position(self) -> str:
+        return f"t = {self.fs.t:.6g} s"
+
+    def step_row(self, s: Solved) -> dict:
+        rec, fs, hm = s.record, self.fs, self.hm
+        nets = hm.balance(s.es, fs)
+        row = {"step": s.step, "t": fs.t, "dt": rec.dt, "dt_outcome": rec.outcome,
+               **hm.injection_rows(rec, fs),
+               "length": float(sum(s.es.geo.cracks[k].length for k in hm.hf)),
+               "injected": sum(n["injected"] for n in nets), "stored": sum(n["stored"] for n in nets),
+               "leaked": sum(n["leaked"] for n in nets),
+               "balance_error": max((abs(n["balance_error"]) for n in nets), default=0.0),
+               "tip_ratio": float(np.max(np.where(s.can_grow, s.ratios, -np.inf))) if s.can_grow.any() else 0.0,
+               "dt_trials": rec.solves, "newton": rec.iterations, "newton_failures": rec.failures}
+        if len(hm.hf) > 1:
+            for k in hm.hf:
+                row[f"stored_{k}"], row[f"leaked_{k}"] = fs.stored(k), fs.leaked.get(k, 0.0)
+        row["dt_reason"] = rec.reason
+        return row
+
+    def tip_columns(self, s: Solved, t: int) -> dict:
+        return {"t": self.fs.t, "ratio": float(s.ratios[t])}
+
+    def stop_reason(self, s: Solved, lengths: np.ndarray) -> str | None:
+        if self.stop_past_cavities:
+            geo = s.es.geo
+            on = [t for t, a in zip(s.es.tips, s.can_grow) if a]
+            if geo.cavities and on and all(adv.past_cavities(t, geo.cavities) for t in on):
+                return "past the cavities: every active tip is beyond every cavity"
+        if self.held >= HOLD_LIMIT:
+            shut = not np.any(s.can_grow & _open(s.sifs))
+            return (f"arrested: every active tip stayed {'shut (K_I ≤ 0)' if shut else 'sub-critical'} over "
+                    f"{HOLD_LIMIT} steps at the longest admissible Δt (t = {self.fs.t:.4g} s)")
+        return None
+
+    def summary(self, s: Solved) -> dict:
+        return {"time_s": self.fs.t, "newton_iterations": self.totals["iterations"],
+                "dt_search_solves": self.totals["solves"], "newton_failures": self.totals["failures"]}
+
+    # -- restart --------------------------------------------------------------------
+    def snapshot(self) -> tuple[dict, dict]:
+        """(JSON data, arrays) of what the next step starts from."""
+        data = {"fluid": self.fs.to_json(), "dt_prev": self.dt_prev, "dt_guess": self.dt_guess, "held": self.held,
+                "totals": self.totals}
+        arrays = {}
+        if self.previous is not None:
+            es, x = self.previous
+            data["previous_geometry"] = _geometry_json(es.geo)
+            arrays["previous_x"] = _gather(x)
+        return data, arrays
+
+    def restore(self, data: dict, arrays: dict, setup) -> None:
+        from dolfrac.models.hydraulic import FluidState
+
+        self.fs = FluidState.from_json(data["fluid"])
+        self.dt_prev, self.dt_guess, self.held = data["dt_prev"], data["dt_guess"], int(data["held"])
+        self.totals = {k: int(v) for k, v in data["totals"].items()}
+        if "previous_geometry" in data:
+            geo = _geometry_from_json(data["previous_geometry"], setup.geometry.cavities)
+            es = self.hm.space(geo)
+            x = es.P.createVecRight()
+            lo, hi = x.getOwnershipRange()
+            x.array[:] = arrays["previous_x"][lo:hi]
+            self.previous = (es, x)
+
+
+def _gather(x: PETSc.Vec) -> np.ndarray:
+    """The global values of a distributed vector, on every rank."""
+    comm = x.getComm().tompi4py()
+    return np.concatenate(comm.allgather(x.array_r.copy()))
+
+
+def _geometry_json(geo) -> dict:
+    return {"cracks": [{"points": c.points.tolist(), "tip_start": c.tip_start, "tip_end": c.tip_end,
+                        "kind": c.kind, "state": list(c.state)} for c in geo.cracks],
+            "penetrated": [[k, e, j] for (k, e), j in sorted(geo.penetrated.items())]}
+
+
+def _geometry_from_json(d: dict, cavities):
+    from dolfrac.xfem.geometry import Crack, Geometry
+
+    return Geometry([Crack(np.array(c["points"]), c["tip_start"], c["tip_end"], c["kind"], list(c["state"]))
+                     for c in d["cracks"]], list(cavities), {(k, e): j for k, e, j in d["penetrated"]})
