@@ -51,7 +51,7 @@ def opening_volume(state) -> float:
     es = state.es
     _, _, dS = cut_measures(es)
     n = ufl.FacetNormal(es.cmesh)
-    V = fem.assemble_scalar(fem.form(opening(fields.jump(es, state.w), n("+")) * dS(xfem.HF_FACE)))
+    V = fem.assemble_scalar(fem.form(opening(fields.jump(es, state.w), n("+")) * dS(es.hf_tags)))
     return es.comm.allreduce(V, op=MPI.SUM)
 
 

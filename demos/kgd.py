@@ -86,7 +86,7 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from dolfrac import analytic, driver, io, plot, verification, xfem
+from dolfrac import analytic, driver, io, plot, verification
 from dolfrac.forms.elasticity import cut_measures, opening
 from dolfrac.models.hydraulic import initial_state, moving_start
 from dolfrac.propagation import advance as adv
@@ -195,7 +195,7 @@ def stored_volume_form(solved) -> float:
     es, w = solved.es, solved.state.w
     _, _, dS = cut_measures(es)
     aperture = opening(fields.jump(es, w), ufl.FacetNormal(es.cmesh)("+"))
-    V = fem.assemble_scalar(fem.form(aperture * dS(xfem.HF_FACE)))
+    V = fem.assemble_scalar(fem.form(aperture * dS(es.hf_tags)))
     return es.comm.allreduce(V, op=MPI.SUM)
 
 

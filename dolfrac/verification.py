@@ -116,7 +116,7 @@ def sneddon(h: float = 0.04) -> Iterator[dict]:
     p, a = 10e6, 1.0
     md = meshing.build("plate", width=30.0, height=30.0, h=0.3,
                        refine=[{"segment": [[-1.5, 0.0], [1.5, 0.0]], "h": h, "width": 2.0}])
-    model, st = _solve(md, [Crack([[-a, 0.0], [a, 0.0]])], loads=Loads(face_pressure=p),
+    model, st = _solve(md, [Crack([[-a, 0.0], [a, 0.0]])], loads=Loads(pressures={0: p}),
                        constraints=[Constraint((0, 1), point=(-15.0, -15.0)), Constraint((1,), point=(15.0, -15.0))])
     es = st.es
     _, _, dS = cut_measures(es)
@@ -126,9 +126,9 @@ def sneddon(h: float = 0.04) -> Iterator[dict]:
     delta = 2 * h
     win = ufl.conditional(ufl.lt(abs(x[0]), delta), 1.0, 0.0)
     comm = md.mesh.comm
-    V = comm.allreduce(fem.assemble_scalar(fem.form(wq * dS(xfem.HF_FACE))), op=MPI.SUM)
-    w_win = comm.allreduce(fem.assemble_scalar(fem.form(wq * win * dS(xfem.HF_FACE))), op=MPI.SUM)
-    L_win = comm.allreduce(fem.assemble_scalar(fem.form(win * dS(xfem.HF_FACE))), op=MPI.SUM)
+    V = comm.allreduce(fem.assemble_scalar(fem.form(wq * dS(es.hf_tags))), op=MPI.SUM)
+    w_win = comm.allreduce(fem.assemble_scalar(fem.form(wq * win * dS(es.hf_tags))), op=MPI.SUM)
+    L_win = comm.allreduce(fem.assemble_scalar(fem.form(win * dS(es.hf_tags))), op=MPI.SUM)
     # average of the exact profile over the same window, for a like-for-like w(0)
     xs = np.linspace(-delta, delta, 201)
     w0_ref = np.trapezoid(analytic.sneddon_opening(xs, p, a, E, NU), xs) / (2 * delta)
@@ -339,7 +339,7 @@ def _frictional_crack(phi: float, h: float, L: float) -> dict:
     win = ufl.conditional(ufl.lt(abs(s), 2 * h), 1.0, 0.0)
     g_t, g_n = abs(slip(jump, n)), abs(opening(jump, n))
     comm = md.mesh.comm
-    out = {k: comm.allreduce(fem.assemble_scalar(fem.form(f * dS(xfem.nf_face(0)))), op=MPI.SUM)
+    out = {k: comm.allreduce(fem.assemble_scalar(fem.form(f * dS(xfem.face_tag(0)))), op=MPI.SUM)
            for k, f in (("slip", g_t), ("slip_window", g_t * win), ("window", win), ("err2", (g_t - ref) ** 2),
                         ("ref2", ref**2), ("normal", g_n))}
     ss = np.linspace(-2 * h, 2 * h, 201)

@@ -75,7 +75,7 @@ def _cut_cells_x(es):
     return cm.geometry.x[:, :2][cm.geometry.dofmaps[0][:nc]]
 
 
-def _crack_facets(es, tag=xfem.HF_FACE):
+def _crack_facets(es, tag=xfem.face_tag(0)):
     """Crack facets of the cut mesh: indices, vertex coordinates (n, 2, 2), cells (n, 2)."""
     cm = es.cmesh
     f = es.imesh.facet_tags.find(tag)
@@ -286,16 +286,19 @@ def test_heaviside_dofs_open_the_crack_by_2a(centre):
     np.testing.assert_array_equal(u, 0.0)
 
 
-@pytest.mark.parametrize("kind,tag", [("HF", xfem.HF_FACE), ("NF", xfem.NF_FACE)])
+@pytest.mark.parametrize("kind", ["HF", "NF"])
 @pytest.mark.parametrize("pts", [CENTRE, [[-0.7, -0.2], [0.0, 0.05], [0.6, 0.4]]], ids=["straight", "kinked"])
-def test_crack_facets_tagged(kind, tag, pts):
+def test_crack_facets_tagged(kind, pts):
+    """The faces of crack k carry its own tag face_tag(k), whatever its kind; the crack
+    listed second gets the next tag."""
     md = _plate(y=0.0)
     bg = xfem.Background(md.mesh, md.facet_tags)
     crack = Crack(pts, kind=kind)
-    es = xfem.EnrichedSpace(bg, xfem.Geometry([crack]))
-    f, fx, cells = _crack_facets(es, tag)
-    other = xfem.NF_FACE if tag == xfem.HF_FACE else xfem.HF_FACE
-    assert len(es.imesh.facet_tags.find(other)) == 0
+    far = Crack([[-0.9, -0.9], [-0.6, -0.9]], kind=kind)
+    es = xfem.EnrichedSpace(bg, xfem.Geometry([crack, far]))
+    f, fx, cells = _crack_facets(es, xfem.face_tag(0))
+    assert len(es.imesh.facet_tags.find(xfem.face_tag(1))) > 0
+    assert not set(es.imesh.facet_tags.find(xfem.face_tag(0))) & set(es.imesh.facet_tags.find(xfem.face_tag(1)))
     L = np.linalg.norm(fx[:, 1] - fx[:, 0], axis=1)
     # the discrete crack passes through the nodes within cut.SNAP_TOL·h of it: it is the
     # polyline through the facet vertices, longer than the crack by at most twice the
@@ -417,7 +420,7 @@ def test_crack_through_nodes_along_edges(structured_solves):
 @pytest.mark.xfail(strict=True, reason="tip at a node with the crack along the tip cell's edge: the graded tip fan "
                    "(cut._graded_fan) splits that crack edge on the tip-cell side only, the neighbour across the crack "
                    "keeps it whole, so the pieces have one cell each and _tag_cut_mesh (ncell == 2) drops them: "
-                   "HF_FACE covers 1.75 m of the 2 m crack")
+                   "the crack faces cover 1.75 m of the 2 m crack")
 def test_crack_along_edges_fully_tagged(structured_solves):
     st, _ = structured_solves(0.0)
     _, fx, _ = _crack_facets(st.es)

@@ -103,7 +103,7 @@ def test_cut_displacement_opens_across_the_crack(griffith):
     dof_x = V1.tabulate_dof_coordinates()[:, :2]
     vals = u.x.array.reshape(-1, 2)
     cells_x = cm.geometry.x[:, :2][cm.geometry.dofmaps[0]]
-    facets = es.imesh.facet_tags.find(xfem.HF_FACE)
+    facets = es.imesh.facet_tags.find(xfem.face_tag(0))
     f2c = cm.topology.connectivity(1, 2)
     fx = cm.geometry.x[:, :2][dmesh.entities_to_geometry(cm, 1, facets)]
     crack = es.geo.cracks[0]

@@ -92,7 +92,7 @@ def test_pressurised_crack_sif_ignores_a_tiny_kink():
     from dolfrac.models.elastic import Constraint, ElasticModel
 
     md = verification.kgd_setup(0.1, 1e-5, 1e-4, 2e6)[0]
-    model = ElasticModel(md, Material(verification.E, verification.NU, 2e6), Loads(face_pressure=1e6),
+    model = ElasticModel(md, Material(verification.E, verification.NU, 2e6), Loads(pressures={0: 1e6}),
                          [Constraint((0, 1), point=(-10.0, -10.0)), Constraint((1,), point=(10.0, -10.0))])
     K = [model.sifs(model.solve(xfem.Geometry([Crack([[-0.6, 0.0], [0.5, 0.0], [0.6, y]])])))[1]["KI"]
          for y in (0.0, 1e-6)]

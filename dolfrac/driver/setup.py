@@ -71,14 +71,10 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None) -> Setup:
     mat = Material(m.E, m.nu, m.K_IC, m.plane)
     s = case.insitu
     sxx, syy = (s.sigma_H, s.sigma_h) if s.sigma_H_direction == "x" else (s.sigma_h, s.sigma_H)
-    pressures = {c.pressure for c in case.crack if c.kind == "HF"}
-    if len(pressures) > 1:
-        raise RunError("crack[*].pressure: all HF cracks of a static case must carry the same pressure "
-                       f"(got {sorted(pressures)})")
     loads = Loads(insitu=-np.diag([sxx, syy]) if (sxx or syy) else None,
                   insitu_boundaries=tuple(ids[b] for b in BOUNDARY_NAMES if b in ids),
                   tractions={ids[t.boundary]: tuple(t.value) for t in case.traction},
-                  face_pressure=pressures.pop() if pressures else 0.0)
+                  pressures={k: c.pressure for k, c in enumerate(case.crack) if c.kind == "HF" and c.pressure})
     comps = {"fixed": (0, 1), "roller_x": (0,), "roller_y": (1,), "point_fixed": (0, 1),
              "point_roller_x": (0,), "point_roller_y": (1,)}
     cons = [Constraint(comps[b.type], boundary=ids[b.boundary] if b.boundary else None,

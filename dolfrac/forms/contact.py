@@ -37,7 +37,7 @@ def slip(jump_u, n_plus):
     return ufl.dot(jump_u, ufl.as_vector([n_plus[1], -n_plus[0]]))
 
 
-def friction_terms(es, w, z, dS, kN, kT, strength: Callable, tag: int = kinds.NF_FACE):
+def friction_terms(es, w, z, dS, kN, kT, strength: Callable, tag: int):
     """Residual terms of the face tractions above on the NF faces tagged ``tag`` (test z)."""
     n = ufl.FacetNormal(es.cmesh)("+")
     jw, jz = fields.jump(es, w), fields.jump(es, z)
@@ -68,6 +68,6 @@ def nf_face_terms(params: dict[int, NFParameters]) -> Callable:
         out = []
         for k, p in sorted(params.items()):
             kn, kt, tan_phi, cf = (fem.Constant(es.cmesh, float(v)) for v in (p.kN, p.kT, np.tan(p.phi_f), p.c_f))
-            out.append(friction_terms(es, w, z, dS, kn, kt, coulomb(tan_phi, cf), kinds.nf_face(k)))
+            out.append(friction_terms(es, w, z, dS, kn, kt, coulomb(tan_phi, cf), kinds.face_tag(k)))
         return sum(out[1:], out[0])
     return terms

@@ -65,13 +65,14 @@ class Loads:
 
     ``insitu``: in-situ stress tensor (2×2, tension positive) whose traction σ0·n is
     applied on the boundaries ``insitu_boundaries`` (ids); ``tractions``: boundary id
-    → traction vector; ``face_pressure``: fluid pressure on HF faces (static cases).
+    → traction vector; ``pressures``: crack index → the fluid pressure on the faces of
+    that HF (static cases).
     """
 
     insitu: np.ndarray | None = None
     insitu_boundaries: tuple[int, ...] = ()
     tractions: dict[int, tuple[float, float]] = field(default_factory=dict)
-    face_pressure: float = 0.0
+    pressures: dict[int, float] = field(default_factory=dict)
 
 
 def epsilon(u):
@@ -96,18 +97,19 @@ def linear_elastic(E, nu, plane: str = "strain") -> Callable:
 @dataclass
 class LoadConstants:
     """The loads of one mesh as ``fem.Constant``s, so that new values never mean a
-    new compile: in-situ stress tensor, one traction per boundary id, face pressure."""
+    new compile: in-situ stress tensor, one traction per boundary id, one pressure per
+    pressurised crack."""
 
     insitu: fem.Constant
     tractions: dict[int, fem.Constant]
-    pressure: fem.Constant
+    pressures: dict[int, fem.Constant]
 
     @classmethod
     def create(cls, msh, loads: Loads, boundary_ids) -> LoadConstants:
         s0 = np.zeros((2, 2)) if loads.insitu is None else np.asarray(loads.insitu, float)
         t = {b: fem.Constant(msh, np.asarray(loads.tractions.get(b, (0.0, 0.0)), dtype=float))
              for b in boundary_ids}
-        return cls(fem.Constant(msh, s0), t, fem.Constant(msh, float(loads.face_pressure)))
+        return cls(fem.Constant(msh, s0), t, {k: fem.Constant(msh, float(p)) for k, p in loads.pressures.items()})
 
 
 def boundary_work(v, ds, lc: LoadConstants, loads: Loads, n):
@@ -148,7 +150,8 @@ def residuals(es, u_bg, w, sigma_bg: Callable, sigma_cut: Callable, loads: Loads
     ext = boundary_work(fields.facet_displacement(es, z, None, boundary=True), ds, lc_cut, loads, n)
     if ext is not None:
         F_cut = F_cut - ext
-    F_cut = F_cut - lc_cut.pressure * opening(fields.jump(es, z), n("+")) * dS(kinds.HF_FACE)
+    for k, p in lc_cut.pressures.items():
+        F_cut = F_cut - p * opening(fields.jump(es, z), n("+")) * dS(kinds.face_tag(k))
     return F_bg, F_cut
 
 

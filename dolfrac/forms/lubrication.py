@@ -24,7 +24,7 @@ from collections.abc import Callable
 import ufl
 
 from dolfrac.forms.elasticity import opening
-from dolfrac.xfem import fields, kinds
+from dolfrac.xfem import fields
 
 
 def cubic_law(w, mu):
@@ -71,4 +71,4 @@ def fluid_terms(es, w, z, dS, dt, mu, penalty, law: Callable = cubic_law, w_res=
     lub = (q("+") * aperture + (dt * law(hydraulic_aperture(aperture, w_res, w_eps), mu) + stab)
            * tangential_derivative(q, n("+")) * tangential_derivative(p, n("+")))
     load = -(p("+") + penalty * ufl.max_value(-aperture, 0.0)) * opening(fields.jump(es, z), n("+"))
-    return (lub + load) * dS(kinds.HF_FACE)
+    return (lub + load) * dS(es.hf_tags)

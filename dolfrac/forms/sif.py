@@ -32,19 +32,17 @@ class _TipConstants:
     e: fem.Constant  # unit crack direction
     R: fem.Constant  # domain radius (m)
     mode: fem.Constant  # (c_I, c_II) weights of the auxiliary modes
-    p: fem.Constant  # face pressure (Pa)
 
     @classmethod
     def create(cls, msh):
         return cls(fem.Constant(msh, np.zeros(2)), fem.Constant(msh, np.array([1.0, 0.0])),
-                   fem.Constant(msh, 1.0), fem.Constant(msh, np.array([1.0, 0.0])), fem.Constant(msh, 0.0))
+                   fem.Constant(msh, 1.0), fem.Constant(msh, np.array([1.0, 0.0])))
 
-    def set(self, tip_pos, e, R, mode, p):
+    def set(self, tip_pos, e, R, mode):
         self.tip.value[:] = tip_pos
         self.e.value[:] = e
         self.R.value = R
         self.mode.value[:] = mode
-        self.p.value = p
 
 
 def _frame(x, c: _TipConstants):
@@ -105,13 +103,12 @@ class SIFEvaluator:
     the solution fields. One compiled form per mesh and quantity serves every tip,
     radius and mode (all of them are ``fem.Constant``s)."""
 
-    def __init__(self, es, mat: Material, u_bg, w, sigma_bg, sigma_cut, face_pressure=0.0):
-        """``face_pressure``: the pressure on the HF faces (Pa): a number, or, when the
-        space carries the fluid pressure, that field (``fields.pressure(es, w)``)."""
+    def __init__(self, es, mat: Material, u_bg, w, sigma_bg, sigma_cut, pressures: dict[int, float] | None = None):
+        """The loaded crack faces: with a fluid, the pressure field on every HF
+        (``fields.pressure``); else ``pressures``, crack index → pressure (Pa)."""
         self.es, self.mat = es, mat
         bg = es.bg
         self.cb, self.cc = _TipConstants.create(bg.mesh), _TipConstants.create(es.cmesh)
-        self.p = face_pressure
         xb = ufl.SpatialCoordinate(bg.mesh)
         xc = ufl.SpatialCoordinate(es.cmesh)
         gb = ufl.grad(u_bg)
@@ -121,19 +118,23 @@ class SIFEvaluator:
         dx, ds, dS = cut_measures(es)
         n = ufl.FacetNormal(es.cmesh)
         S = self.side
-        fcut = 0
-        jcut = 0
-        p_face = fields.pressure(es, w) if es.with_pressure else None
-        for sd in ("+", "-"):
-            t = -(p_face(sd) if p_face is not None else self.cc.p) * n(sd)
-            fcut += ufl.dot(t, face_aux_derivative(xc, self.cc, mat, S(sd))) * weight(xc, self.cc)(sd)
-            gu = ufl.grad(fields.facet_displacement(es, w, None))(sd)
-            jcut += ufl.dot(t, gu * self.cc.e) * weight(xc, self.cc)(sd)
+        if es.with_pressure:
+            loaded = [(fields.pressure(es, w), es.hf_tags)] if es.hf_tags else []
+        else:
+            loaded = [(fem.Constant(es.cmesh, float(p)), (kinds.face_tag(k),)) for k, p in (pressures or {}).items()]
+        I_cut = J_cut = 0
+        for p, tags in loaded:  # the face term: t = −p ν on the loaded faces inside the disk
+            fcut = jcut = 0
+            for sd in ("+", "-"):
+                t = -p(sd) * n(sd)
+                fcut += ufl.dot(t, face_aux_derivative(xc, self.cc, mat, S(sd))) * weight(xc, self.cc)(sd)
+                gu = ufl.grad(fields.facet_displacement(es, w, None))(sd)
+                jcut += ufl.dot(t, gu * self.cc.e) * weight(xc, self.cc)(sd)
+            I_cut, J_cut = I_cut - fcut * dS(tags), J_cut - jcut * dS(tags)
         self._ufl = {
             "I_bg": domain_integrand(gb, sb, xb, self.cb, mat),
             "J_bg": j_integrand(gb, sb, xb, self.cb),
         }
-        I_cut, J_cut = -fcut * dS(kinds.HF_FACE), -jcut * dS(kinds.HF_FACE)
         for tag, deg, G in fields.cell_integrals(es):
             gc = fields.displacement_gradient(es, w, G)
             sc = sigma_cut(ufl.sym(gc))
@@ -175,7 +176,7 @@ class SIFEvaluator:
             out = {"R": R}
             for name, mode in (("KI", (1.0, 0.0)), ("KII", (0.0, 1.0))):
                 for c in (self.cb, self.cc):
-                    c.set(tip.position, tip.direction, R, mode, self.p)
+                    c.set(tip.position, tip.direction, R, mode)
                 val = fem.assemble_scalar(fI) + fem.assemble_scalar(self.I_cut)
                 out[name] = comm.allreduce(val, op=MPI.SUM) * self.mat.E_prime / 2
             J = fem.assemble_scalar(fJ) + fem.assemble_scalar(self.J_cut)

@@ -156,7 +156,7 @@ class ElasticModel:
         es = state.es
         if state.sif_evaluator is None:
             state.sif_evaluator = SIFEvaluator(es, self.material, state.u_bg, state.w, state.sigma_bg,
-                                               state.sigma_cut, face_pressure=self.loads.face_pressure)
+                                               state.sigma_cut, pressures=self.loads.pressures)
         ev = state.sif_evaluator
         out = []
         for t, tip in enumerate(es.tips):

@@ -13,8 +13,8 @@
 
 from dolfrac.xfem.background import Background
 from dolfrac.xfem.geometry import Cavity, Crack, Geometry, Tip
-from dolfrac.xfem.kinds import CUT_PLAIN, CUT_TIP, HF_FACE, NF_FACE, REGISTRY, STD_REGION, nf_face
+from dolfrac.xfem.kinds import CUT_PLAIN, CUT_TIP, REGISTRY, STD_REGION, face_tag
 from dolfrac.xfem.space import EnrichedSpace
 
 __all__ = ["Background", "Cavity", "Crack", "EnrichedSpace", "Geometry", "Tip", "REGISTRY", "CUT_PLAIN",
-           "CUT_TIP", "HF_FACE", "NF_FACE", "STD_REGION", "nf_face"]
+           "CUT_TIP", "STD_REGION", "face_tag"]

@@ -10,8 +10,7 @@ quadrature. Sub-cells live on the rank that owns their parent; M_cut shares vert
 between sub-cells of one rank (so crack facets, including crack segments that run
 along a background edge, are interior facets for ``dS``) and none across ranks.
 
-Tags: crack faces on M_cut (``kinds.HF_FACE`` for hydraulic fractures, ``kinds.nf_face(k)``
-for natural fracture k), outer-boundary facets of M_cut with the background's boundary
+Tags: the faces of crack k on M_cut (``kinds.face_tag(k)``), outer-boundary facets of M_cut with the background's boundary
 ids, the standard-region cells and their boundary facets on the background mesh.
 """
 
@@ -27,7 +26,7 @@ from dolfinx import mesh as dmesh
 from dolfrac.xfem import cut
 from dolfrac.xfem.background import Background
 from dolfrac.xfem.geometry import GEOM_TOL, Geometry
-from dolfrac.xfem.kinds import HF_FACE, STD_REGION, nf_face
+from dolfrac.xfem.kinds import STD_REGION, face_tag
 
 
 @dataclass
@@ -131,7 +130,7 @@ def _crack_and_boundary_tags(bg: Background, geo: Geometry, cm: dmesh.Mesh, pare
         crack_facets[k] = f
         crack_vertices[k] = np.unique(f2v.array.reshape(-1, 2)[f].ravel()) if len(f) else np.empty(0, dtype=np.int64)
         facets.append(f)
-        values.append(np.full(len(f), HF_FACE if crack.kind == "HF" else nf_face(k), dtype=np.int32))
+        values.append(np.full(len(f), face_tag(k), dtype=np.int32))
     ext = np.nonzero(ncell == 1)[0]
     if len(ext):
         cell_of = f2c.array[f2c.offsets[ext]]

@@ -30,14 +30,13 @@ from dolfrac.xfem.layout import node_sum
 STD_REGION = 1
 CUT_PLAIN = 1  # cut-mesh cells without branch functions (degree-2 quadrature)
 CUT_TIP = 2  # cut-mesh cells where a branch function lives (high degree)
-HF_FACE = 100  # crack faces of hydraulic fractures
-NF_FACE = 101  # faces of natural fractures: crack k's are tagged nf_face(k)
+FACE_TAG = 100  # the faces of crack k are tagged face_tag(k) = FACE_TAG + k
 
 
-def nf_face(k: int) -> int:
-    """Cut-mesh facet tag of the faces of natural fracture k (its index in
-    ``Geometry.cracks``), so that each NF carries its own friction parameters."""
-    return NF_FACE + k
+def face_tag(k: int) -> int:
+    """Cut-mesh facet tag of the faces of crack k (its index in ``Geometry.cracks``):
+    every crack has its own, so that each carries its own pressure, fluid or friction."""
+    return FACE_TAG + k
 
 
 @dataclass

@@ -33,7 +33,7 @@ from scipy import sparse
 from dolfrac.xfem import cut, intmesh
 from dolfrac.xfem.background import Background
 from dolfrac.xfem.geometry import Geometry
-from dolfrac.xfem.kinds import CUT_PLAIN, CUT_TIP, REGISTRY, NodeContext
+from dolfrac.xfem.kinds import CUT_PLAIN, CUT_TIP, REGISTRY, NodeContext, face_tag
 from dolfrac.xfem.layout import BlockLayout, node_forward
 
 
@@ -230,6 +230,11 @@ class EnrichedSpace:
     def parent(self) -> np.ndarray:
         """The local background cell of each sub-cell of the cut mesh."""
         return self.imesh.parent
+
+    @property
+    def hf_tags(self) -> tuple[int, ...]:
+        """The face tags of the hydraulic fractures (``kinds.face_tag``)."""
+        return tuple(face_tag(k) for k, c in enumerate(self.geo.cracks) if c.kind == "HF")
 
     def void_dofs(self) -> np.ndarray:
         """Global indices (owned) of the unknowns without stiffness: the standard and
