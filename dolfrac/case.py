@@ -63,6 +63,7 @@ __all__ = [
     "Cavity",
     "Crack",
     "Fluid",
+    "Injection",
     "InSitu",
     "Material",
     "Mesh",
@@ -688,12 +689,54 @@ class Cavity(_Section):
 
 
 class Fluid(_Section):
-    """``[fluid]``: Newtonian fluid, injection rate per unit thickness, Carter leak-off."""
+    """``[fluid]``: Newtonian fluid and Carter leak-off; ``Q_inj`` (at
+    ``injection_point``) is the shorthand of one constant-rate ``[[injection]]``."""
 
     mu: Positive
-    Q_inj: Positive
+    Q_inj: Positive | None = None
     C_L: NonNegative = 0.0
     injection_point: Point | None = None
+
+
+class Injection(_Section):
+    """``[[injection]]``: fluid pumped at ``point`` (on an HF crack) at a constant ``rate``
+    or by a ``schedule`` of [t_start (s), rate (m²/s)] pairs (piecewise constant, t from 0,
+    increasing; a rate of 0 is a shut-in), until ``end`` (s)."""
+
+    name: Annotated[StrictStr, AfterValidator(_check_name)] | None = None
+    point: Point
+    rate: Positive | None = None
+    schedule: Annotated[tuple[tuple[float, float], ...], Field(min_length=1)] | None = None
+    end: Positive | None = None
+
+    @model_validator(mode="after")
+    def _check(self):
+        issues = []
+        if (self.rate is None) == (self.schedule is None):
+            issues.append(((), "give exactly one of `rate` and `schedule`"))
+        if self.schedule is not None:
+            times = [t for t, _ in self.schedule]
+            if times[0] != 0.0:
+                issues.append((("schedule", 0), f"the first time must be 0 (got {_fmt(times[0])})"))
+            for i in range(1, len(times)):
+                if not times[i] > times[i - 1]:
+                    issues.append((("schedule", i), f"times must increase (got {_fmt(times[i])} after "
+                                                    f"{_fmt(times[i - 1])})"))
+            for i, (_, q) in enumerate(self.schedule):
+                if not (math.isfinite(q) and q >= 0):
+                    issues.append((("schedule", i), f"rates must be finite and >= 0 (got {_fmt(q)})"))
+            if self.end is not None and not self.end > times[-1]:
+                issues.append((("end",), f"must come after the last schedule time {_fmt(times[-1])} "
+                                         f"(got {_fmt(self.end)})"))
+        if issues:
+            raise _Issues(issues)
+        return self
+
+    def times_rates(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """The schedule as (times, rates)."""
+        if self.schedule is None:
+            return (0.0,), (self.rate,)
+        return tuple(t for t, _ in self.schedule), tuple(q for _, q in self.schedule)
 
 
 class Propagation(_Section):
@@ -1014,6 +1057,7 @@ class Case(_Section):
     crack: tuple[Crack, ...] = ()
     cavity: tuple[Cavity, ...] = ()
     fluid: Fluid | None = None
+    injection: tuple[Injection, ...] = ()
     propagation: Propagation | None = None
     solver: Solver = Field(default_factory=Solver)
     output: Output = Field(default_factory=Output)
@@ -1041,6 +1085,17 @@ class Case(_Section):
         hole = self.wellbore()
         return hole[0] if hole is not None else (0.0, 0.0)
 
+    def injections(self) -> list[tuple[str, str, tuple[float, float], tuple, tuple, float]]:
+        """Every injection point as (field path, name, point, times, rates, end): the
+        ``[[injection]]`` tables, or the ``[fluid]`` shorthand (``Q_inj`` at
+        ``injection_point``, named "inj")."""
+        if self.injection:
+            return [(f"injection[{i}]", inj.name or f"inj{i}", inj.point, *inj.times_rates(),
+                     inj.end if inj.end is not None else math.inf) for i, inj in enumerate(self.injection)]
+        if self.fluid is not None and self.fluid.Q_inj is not None:
+            return [("fluid", "inj", self.injection_point(), (0.0,), (self.fluid.Q_inj,), math.inf)]
+        return []
+
     @model_validator(mode="after")
     def _check_case(self):
         issues: list = []
@@ -1054,6 +1109,15 @@ class Case(_Section):
         if kind == "hydraulic" and self.fluid is None:
             issues.append((("fluid",), "required for kind = 'hydraulic' "
                                        "(a [fluid] table with `mu` and `Q_inj`)"))
+        if self.fluid is not None and self.fluid.Q_inj is not None and self.injection:
+            issues.append((("fluid", "Q_inj"), "give [[injection]] tables or [fluid] Q_inj, not both"))
+        elif kind == "hydraulic" and self.fluid is not None and not self.injections():
+            issues.append((("fluid", "Q_inj"), "required for kind = 'hydraulic' without [[injection]] tables"))
+        names: dict[str, int] = {}
+        for i, (_, name, point, *_) in enumerate(self.injections() if self.injection else ()):
+            if name in names:
+                issues.append((("injection", i, "name"), f"{name!r} is also injection[{names[name]}]'s name"))
+            names.setdefault(name, i)
         if kind in ("propagation", "hydraulic") and not self.crack:
             issues.append((("crack",), f"kind = {kind!r} needs at least one [[crack]]"))
         elif kind == "hydraulic" and not any(c.kind == "HF" for c in self.crack):
@@ -1119,6 +1183,9 @@ class Case(_Section):
                 issues.append((("fluid", "injection_point"),
                                f"point {_pt(self.fluid.injection_point)} lies outside the "
                                f"domain {dom}"))
+        for i, inj in enumerate(self.injection):
+            if not domain.in_closed(inj.point):
+                issues.append((("injection", i, "point"), f"point {_pt(inj.point)} lies outside the domain {dom}"))
         if issues:
             raise _Issues(issues)
         return self

@@ -205,3 +205,23 @@ def test_is_affine_tells_a_nonlinear_law():
     c = fem.Constant(msh, 1.0)
     assert slv.is_affine(ufl.inner(c * eps, ufl.grad(v)) * ufl.dx + v[0] * ufl.dx, u)
     assert not slv.is_affine(ufl.inner(ufl.inner(eps, eps) * eps, ufl.grad(v)) * ufl.dx, u)
+
+
+@pytest.mark.parametrize("control", ["toughness", "mass-balance"])
+def test_restart_reproduces_a_hydraulic_run_exactly(tmp_path, control):
+    """A fluid-driven run restarted from a saved step (fluid state, previous solution,
+    Δt and counters in steps/state_XXXX.json + .npz) writes the rows of the
+    uninterrupted run, to the last digit."""
+    import shutil
+
+    case = _kgd_case(f"kgd_restart_{control.replace('-', '_')}")
+    case = case.model_copy(update={"propagation": case.propagation.model_copy(update={"control": control,
+                                                                                      "max_steps": 3})})
+    out, again = tmp_path / "run", tmp_path / "again"
+    s = driver.run_case(case, out, progress=False)
+    shutil.copytree(out, again)
+    k = 2
+    s2 = driver.run_case(case, again, restart=again / "steps" / f"state_{k:04d}.json", progress=False)
+    assert s2["stop_reason"] == s["stop_reason"] and s2["tips"] == s["tips"]
+    for name in ("tips.csv", "pressure.csv"):
+        assert (again / name).read_text() == (out / name).read_text(), name

@@ -104,13 +104,15 @@ def hydraulic_model(case, setup: Setup):
     from dolfrac.propagation.timestep import SearchSettings
 
     p, f = case.propagation, case.fluid
-    inj = np.asarray(case.injection_point(), float)
     geo = setup.geometry
-    on = [k for k, c in enumerate(geo.cracks) if c.kind == "HF" and abs(c.signed_distance(inj[None])[0]) < 1e-9]
-    if not on:
-        raise RunError(f"fluid.injection_point: {inj.tolist()} is not on an HF crack (give a point of a "
-                       "[[crack]] polyline)")
-    injections = [Injection("inj", tuple(inj), on[0], Schedule.constant(f.Q_inj))]
+    injections = []
+    for path, name, point, times, rates, end in case.injections():
+        x = np.asarray(point, float)
+        on = [k for k, c in enumerate(geo.cracks) if c.kind == "HF" and abs(c.signed_distance(x[None])[0]) < 1e-9]
+        where = "fluid.injection_point" if path == "fluid" else f"{path}.point"
+        if not on:
+            raise RunError(f"{where}: {x.tolist()} is not on an HF crack (give a point of a [[crack]] polyline)")
+        injections.append(Injection(name, tuple(x), on[0], Schedule(tuple(times), tuple(rates), end)))
 
     def make(kind):
         return HydraulicModel(setup.model, Fluid(f.mu, f.C_L), injections, geo, tip=TipCondition(kind, p.tip_distance),
@@ -118,5 +120,6 @@ def hydraulic_model(case, setup: Setup):
 
     hm = make("lefm")
     if p.tip_asymptote == "auto":
-        return make("lefm" if Km(hm, geo) >= 4 else "universal")
+        km = Km(hm, geo)
+        return make("lefm" if km is None or km >= 4 else "universal")
     return make(p.tip_asymptote) if p.tip_asymptote != "lefm" else hm

@@ -373,13 +373,16 @@ class HydraulicModel:
 
     def advances(self, rec: HydraulicStep, active: np.ndarray, increment: float) -> np.ndarray:
         """How far (m) each tip of a solved step advances next; never a tip with K_I ≤ 0
-        (shut: it would run backwards) nor one of a crack without fluid. Mass-balance
+        (shut: it would run backwards) nor one of a crack without fluid, and none after a
+        step that ended sub-critical (``capped``: the tips are held). Mass-balance
         control: ``increment`` for every open tip. LEFM: ``increment`` for the critical
         tip and every open tip within 1 % of critical (``adv.critical_tips``). Universal:
         in proportion to the tip speeds, the fastest tip by ``increment`` (tips slower
         than 10 % of it stay), so that tips moving together keep moving together; until
         a tip has moved (no speed yet), as LEFM."""
         r, V = rec.ratios, rec.speeds
+        if rec.outcome == "capped":  # every tip stayed sub-critical: they are held
+            return np.zeros(len(r))
         open_ = active & np.array([s["KI"] > 0 for s in rec.sifs], dtype=bool) \
             & np.array([t.crack in self.hf for t in rec.es.tips], dtype=bool)
         if self.control == "mass-balance":
@@ -568,13 +571,16 @@ class HydraulicModel:
 
     def balance(self, es: EnrichedSpace, fs: FluidState) -> list[dict]:
         """Per connected fluid network (cracks joined by a shared dof): injected, stored
-        and leaked volumes (m²) and the relative balance error."""
+        and leaked volumes (m²) and the balance error (injected − stored − leaked)
+        relative to the volume injected into the network (or, into a network not yet
+        pumped, into all of them)."""
         out = []
+        total = sum(fs.injected.values())
         for comp in es.fluid.components:
             inj = sum(fs.injected.get(i.name, 0.0) for i in self.injections if i.crack in comp)
             st = sum(fs.stored(k) for k in comp)
             lk = sum(fs.leaked.get(k, 0.0) for k in comp)
-            err = (inj - st - lk) / max(inj, abs(st) + abs(lk), 1e-300)
+            err = (inj - st - lk) / max(inj if inj > 0 else total, 1e-300)
             out.append({"cracks": comp, "injected": inj, "stored": st, "leaked": lk, "balance_error": err})
         return out
 
