@@ -402,20 +402,20 @@ def _step_case(kind: str, refine: int):
         if refine > 1:
             case = case.model_copy(update={"mesh": case.mesh.model_copy(update={"params": {"h": 0.078 / refine}})})
         return case
-    # one-wing KGD (the benchmark): the left edge is the symmetry plane
-    # (u_x = 0), the fluid enters at the crack mouth; 0.5 m cells along the path and
-    # ~3,200 cells (35 steps of 0.5 m), or 0.25 m and ~12,400 cells (30 steps)
-    h, h_path, steps = (3.5, 0.5, 35) if refine == 1 else (1.65, 0.25, 30)
+    # one-wing KGD in the viscosity regime (K_m = 0.031): the left edge is the symmetry
+    # plane (u_x = 0), the fluid enters at the crack mouth; 0.5 m cells along the path
+    # (35 steps of 0.5 m), or 0.25 m (30 steps of 0.25 m, 4× the cells)
+    h_path, steps = (0.5, 35) if refine == 1 else (0.25, 30)
     return parse_case({
         "case": {"name": f"bench_kgd_one_wing_{refine}", "kind": "hydraulic"},
-        "mesh": {"generator": "plate", "params": {"width": 100.0, "height": 155.0, "center": [50.0, 0.0], "h": h,
-                                                   "refine": [{"segment": [[0.0, 0.0], [21.0, 0.0]], "h": h_path,
-                                                               "width": 4.0}]}},
-        "material": {"E_GPa": 30.0, "nu": 0.2, "K_IC_MPa_sqrtm": 2.0},
-        "bc": [{"boundary": "left", "type": "roller_x"}, {"type": "point_roller_y", "point": [100.0, -77.5]}],
-        "crack": [{"points": [[-0.1, 0.0], [2.0, 0.0]]}],
-        "fluid": {"mu": 1e-5, "Q_inj": 5e-5, "injection_point": [0.0, 0.0]},
-        "propagation": {"increment": 0.5, "max_steps": steps},
+        "mesh": {"generator": "plate", "params": {"width": 100.0, "height": 155.5, "center": [50.0, 0.0], "h": 5.0,
+                                                   "refine": [{"box": [0.0, -3.5, 30.0, 3.5], "h": h_path,
+                                                               "width": 10.0}]}},
+        "material": {"E_GPa": 20.0, "nu": 0.2, "K_IC_MPa_sqrtm": 0.1},
+        "bc": [{"boundary": "left", "type": "roller_x"}, {"type": "point_roller_y", "point": [0.0, -77.75]}],
+        "crack": [{"points": [[-0.1, 0.0], [2.75, 0.0]]}],
+        "fluid": {"mu": 0.1, "Q_inj": 5e-4, "injection_point": [0.0, 0.0]},
+        "propagation": {"increment": h_path, "max_steps": steps, "start": "moving"},
         "output": {"xdmf": False, "figure": False},
     })
 

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     import dolfinx.mesh
+    import numpy as np
     from mpi4py import MPI
 
 GENERATORS = ("plate", "plate_with_hole", "panel", "base_case", "two_stage", "frictional_plate")
@@ -98,6 +99,79 @@ def build(generator: str, comm: MPI.Comm | None = None, **params) -> MeshData:
     return MeshData(mesh=data.mesh, cell_tags=data.cell_tags, facet_tags=data.facet_tags,
                     boundary_ids=boundary_ids, bounds=tuple(float(b) for b in info["bounds"]),
                     holes=list(info["holes"]), info=extras)
+
+
+BOUNDARY_IDS = {"left": 1, "right": 2, "bottom": 3, "top": 4}  # as in meshes/generators.py
+
+
+def tensor_mesh(x_nodes, y_nodes, comm: MPI.Comm | None = None, diagonal: str = "right") -> MeshData:
+    """A structured triangle mesh on the tensor grid ``x_nodes`` × ``y_nodes`` (m, two
+    increasing arrays: graded spacing is allowed), each rectangle cut into two triangles
+    along ``diagonal`` ("right", "left", "crossed"...: ``dolfinx.mesh.DiagonalType``), with
+    the boundary ids of the gmsh generators (left 1, right 2, bottom 3, top 4). Every
+    node row lies exactly on a line y = y_nodes[j] (a crack can be put on one, or between
+    two)."""
+    import dolfinx.mesh as dmesh
+    import numpy as np
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD if comm is None else comm
+    xs, ys = np.asarray(x_nodes, float), np.asarray(y_nodes, float)
+    if xs.ndim != 1 or ys.ndim != 1 or len(xs) < 2 or len(ys) < 2 or np.any(np.diff(xs) <= 0) \
+            or np.any(np.diff(ys) <= 0):
+        raise ValueError("tensor_mesh: x_nodes and y_nodes must be increasing arrays of at least 2 values")
+    nx, ny = len(xs) - 1, len(ys) - 1
+    msh = dmesh.create_rectangle(comm, [np.array([0.0, 0.0]), np.array([float(nx), float(ny)])], [nx, ny],
+                                 dmesh.CellType.triangle, diagonal=getattr(dmesh.DiagonalType, diagonal),
+                                 ghost_mode=dmesh.GhostMode.shared_facet)
+    g = msh.geometry.x
+    g[:, 0] = xs[np.rint(g[:, 0]).astype(int)]
+    g[:, 1] = ys[np.rint(g[:, 1]).astype(int)]
+    tdim = 2
+    msh.topology.create_connectivity(tdim - 1, tdim)
+    x0, x1, y0, y1 = xs[0], xs[-1], ys[0], ys[-1]
+    tol = 1e-12 * max(x1 - x0, y1 - y0)
+    sides = {1: lambda x: np.abs(x[0] - x0) < tol, 2: lambda x: np.abs(x[0] - x1) < tol,
+             3: lambda x: np.abs(x[1] - y0) < tol, 4: lambda x: np.abs(x[1] - y1) < tol}
+    idx, val = [], []
+    for tag, marker in sides.items():
+        f = dmesh.locate_entities_boundary(msh, tdim - 1, marker)
+        idx.append(f)
+        val.append(np.full(len(f), tag, dtype=np.int32))
+    idx, val = np.concatenate(idx), np.concatenate(val)
+    order = np.argsort(idx, kind="stable")  # a corner facet keeps its first side's tag
+    idx, val = idx[order], val[order]
+    uniq, first = np.unique(idx, return_index=True)
+    ft = dmesh.meshtags(msh, tdim - 1, uniq.astype(np.int32), val[first])
+    nc = msh.topology.index_map(tdim).size_local + msh.topology.index_map(tdim).num_ghosts
+    ct = dmesh.meshtags(msh, tdim, np.arange(nc, dtype=np.int32), np.ones(nc, dtype=np.int32))
+    return MeshData(mesh=msh, cell_tags=ct, facet_tags=ft, boundary_ids=dict(BOUNDARY_IDS),
+                    bounds=(float(x0), float(y0), float(x1), float(y1)), holes=[], info={})
+
+
+def graded_nodes(a: float, b: float, h: float, lo: float, hi: float, growth: float = 1.2) -> np.ndarray:
+    """Node coordinates (m) covering [lo, hi]: spacing h on [a, b], growing by ``growth``
+    per cell outside it, up to the ends (the last cell stretched or shrunk to end there)."""
+    import numpy as np
+
+    n = max(int(round((b - a) / h)), 1)
+    core = np.linspace(a, b, n + 1)
+
+    def side(start, end, sign):
+        out, x, d = [], start, h
+        while sign * (end - x) > 1e-12 * abs(end - start + h):
+            d *= growth
+            x = x + sign * d
+            out.append(x)
+        if out:
+            out[-1] = end
+            if len(out) > 1 and sign * (out[-1] - out[-2]) < 0.5 * d / growth:  # too short a last cell
+                out.pop(-2)
+        return out
+
+    left = side(a, lo, -1)[::-1] if lo < a else []
+    right = side(b, hi, 1) if hi > b else []
+    return np.concatenate([left, core, right])
 
 
 # -- cell-count estimate (no gmsh) -------------------------------------------------------

@@ -386,9 +386,15 @@ STUDIES = {"griffith": (griffith, (0.2, 0.1, 0.05)), "sneddon": (sneddon, (0.16,
 
 
 def study(name: str) -> Iterator[dict]:
-    """The problem on three meshes (coarse to fine); rows carry ``h`` (m)."""
+    """A refinement study: the problem on three meshes (coarse to fine; rows carry ``h``,
+    m), or ``robustness`` (``dolfrac.robustness.study``: KGD runs over meshes and paths)."""
+    if name == "robustness":
+        from dolfrac import robustness
+
+        yield from robustness.study()
+        return
     if name not in STUDIES:
-        raise ValueError(f"no refinement study for {name!r}; choose from {sorted(STUDIES)}")
+        raise ValueError(f"no refinement study for {name!r}; choose from {sorted(STUDIES) + ['robustness']}")
     fn, hs = STUDIES[name]
     for h in hs:
         for row in fn(h):

@@ -62,17 +62,18 @@ def run(setup: Setup, strategy, out_dir: Path | None = None, on_step=None) -> tu
     return lp.loop(setup, strategy, rec, on_step=on_step), rec
 
 
-def run_case(case, out_dir: Path, restart: Path | None = None, progress: bool = True) -> dict:
+def run_case(case, out_dir: Path, restart: Path | None = None, progress: bool = True, md=None) -> dict:
     """Run a validated case; write everything into ``out_dir``; return the summary.
     A failed step ends the run with ``status = "failed"`` and its ``stop_reason``
-    (what is on disk is kept) and raises ``RunError``."""
+    (what is on disk is kept) and raises ``RunError``. ``md``: a mesh built in code
+    (``meshing.MeshData``, e.g. ``meshing.tensor_mesh``) instead of the case's generator."""
     from dolfrac import io as dio
 
     comm = MPI.COMM_WORLD
     out_dir = Path(out_dir)
     timer = Timer()
     t_start = time.perf_counter()
-    setup = build(case, comm, timer)
+    setup = build(case, comm, timer, md)
     strategy, fields = strategy_for(case, setup)
     if comm.rank == 0:
         (out_dir / "steps").mkdir(parents=True, exist_ok=True)

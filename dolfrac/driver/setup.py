@@ -55,15 +55,17 @@ def _inside(p, bounds, holes, tol=1e-12) -> bool:
     return all(np.hypot(p[0] - c[0], p[1] - c[1]) > r + tol for c, r in holes)
 
 
-def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None) -> Setup:
-    """Mesh, material, loads, constraints, cracks and cavities of a validated case."""
+def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None, md=None) -> Setup:
+    """Mesh, material, loads, constraints, cracks and cavities of a validated case;
+    ``md``: a mesh built in code (``meshing.MeshData``) instead of the case's generator."""
     nf = [i for i, c in enumerate(case.crack) if c.kind == "NF"]
     if nf:
         raise RunError(f"crack[{nf[0]}].kind = 'NF': natural fractures do not run from case files yet (their "
                        "frictional contact is dolfrac.forms.contact, verified by `dolfrac verify friction stick`; "
                        "the driver's load stepping and HF-NF coupling are later work)")
     t0 = time.perf_counter()
-    md = meshing.build(case.mesh.generator, comm=comm, **dict(case.mesh.params))
+    if md is None:
+        md = meshing.build(case.mesh.generator, comm=comm, **dict(case.mesh.params))
     if timer:
         timer.add("meshing", time.perf_counter() - t0)
     ids = md.boundary_ids
