@@ -448,6 +448,9 @@ class HydraulicModel:
             fro.solve()
             V = sum(float(s[1].sum()) for s in self.samples(es, state.w).values())
         finally:
+            c, f = cp.problem.counters, fro.counters  # every solve counts
+            c.solves, c.iterations, c.failures = c.solves + f.solves, c.iterations + f.iterations, \
+                c.failures + f.failures
             fro.destroy()
         V_old = sum(fs.stored(k) for k in self.hf)
         if V <= V_old:
