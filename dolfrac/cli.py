@@ -195,6 +195,31 @@ def run(
 
 
 @app.command()
+def study(
+    study_file: Annotated[Path, typer.Argument(metavar="STUDY.toml", help="Study file (TOML).")],
+    out: Annotated[Optional[Path], typer.Option(
+        "--out", "-o", help="Output folder (default: results/<study name>).")] = None,
+    workers: Annotated[Optional[int], typer.Option(
+        "--workers", "-j", min=1, help="Runs at once (default: the study's `workers`, else the cores).")] = None,
+):
+    """Run the cases of a study (a base case and its variations) in parallel processes,
+    resuming interrupted runs; write study.csv and the overlay figures."""
+    from dolfrac.case import CaseError
+    from dolfrac.study import load_study, run_study
+
+    try:
+        st = load_study(study_file)
+    except CaseError as exc:
+        _fail(exc, 2)
+    out_dir = out if out is not None else Path("results") / st.name
+    summaries = run_study(st, out_dir, workers)
+    failed = [r.name for r, s in zip(st.runs, summaries) if s.get("status") != "completed"]
+    _say(f"{len(st.runs) - len(failed)} of {len(st.runs)} runs completed; results in {out_dir}")
+    if failed:
+        _fail(f"failed runs: {', '.join(failed)}", 1)
+
+
+@app.command()
 def verify(
     names: Annotated[Optional[list[str]], typer.Argument(
         metavar="[NAME ...]", help="Problems to verify (default: all of --list).")] = None,

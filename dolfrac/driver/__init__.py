@@ -17,6 +17,7 @@ from pathlib import Path
 
 from mpi4py import MPI
 
+from dolfrac import metrics
 from dolfrac.driver import loop as lp
 from dolfrac.driver.setup import RunError, Setup, Timer, build, hydraulic_model
 from dolfrac.driver.strategies import FluidDriven, LoadControlled
@@ -127,6 +128,10 @@ def _summarise(summary: dict, setup: Setup, strategy, rec: lp.Recorder, timer: T
     summary["tips"] = [{"crack": k, "end": e, "position": (c.points[0] if e == 0 else c.points[-1]).tolist(),
                         "state": c.state[e]} for k, c in enumerate(geo.cracks) for e in (0, 1)
                        if c.state[e] != "none"]
+    summary["path_metrics"] = {f"crack {k}": metrics.crack_metrics(c.points, setup.initial[k], geo.cavities)
+                               for k, c in enumerate(geo.cracks)}
+    if rec.step_rows:
+        summary["pressure_drop"] = metrics.pressure_drop(rec.step_rows, rec.tip_rows, geo.cavities)
     if rec.step_rows:
         rows = rec.step_rows
         summary["max_volume_balance_error"] = max(abs(float(r["balance_error"])) for r in rows)

@@ -46,6 +46,11 @@ class Setup:
     obstacles: adv.Obstacles
     increment: float = 0.0
     max_steps: int = 0
+    initial: list = field(default_factory=list)  # the crack polylines the run started from (m)
+
+    def __post_init__(self):
+        if not self.initial:
+            self.initial = [c.points.copy() for c in self.geometry.cracks]
 
 
 def _inside(p, bounds, holes, tol=1e-12) -> bool:
