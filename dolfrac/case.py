@@ -89,7 +89,7 @@ MAX_ISSUES_SHOWN = 50  # lines of a CaseError message (all are kept in ``issues`
 # What a restart state (driver.save_geometry) must hold; extra keys are allowed.
 STATE_KEYS = ("step", "kind", "cracks", "penetrated", "strategy", "kinks", "kink_corrections")
 STATE_CRACK_KEYS = ("points", "tip_start", "tip_end", "kind", "state")
-TIP_STATES = ("active", "none", "penetrated", "left-domain")
+TIP_STATES = ("active", "none", "penetrated", "left-domain", "arrested", "natural")
 
 GeneratorName = Literal["plate", "plate_with_hole", "panel", "base_case", "two_stage",
                         "frictional_plate"]
@@ -661,6 +661,21 @@ class Crack(_Section):
         return self
 
 
+class HFContact(_Section):
+    """``[hf_contact]``: contact of closed hydraulic-fracture faces (Eqs. (10), (11),
+    ``forms.contact``): friction angle (degrees), cohesion c_f (Pa), penalties k_N, k_T
+    (Pa/m). Defaults: φ_f = 30°, c_f = 0 (a fresh fracture has no cohesion),
+    k_N = 100 E'/h_min (the normal penalty of the fluid-driven model), k_T = k_N."""
+
+    UNIT_KEYS = {"cf_MPa": ("cf", "1e6", "MPa", "Pa"),
+                 "kN_GPa_per_m": ("kN", "1e9", "GPa/m", "Pa/m"),
+                 "kT_GPa_per_m": ("kT", "1e9", "GPa/m", "Pa/m")}
+    phi_f_deg: Annotated[Num, Field(ge=0, lt=90)] = 30.0
+    cf: NonNegative = 0.0
+    kN: Positive | None = None
+    kT: Positive | None = None
+
+
 class Cavity(_Section):
     """``[[cavity]]``: an empty (traction-free) circular or elliptical void, as a level set."""
 
@@ -1015,6 +1030,7 @@ class Case(_Section):
     cavity: tuple[Cavity, ...] = ()
     fluid: Fluid | None = None
     propagation: Propagation | None = None
+    hf_contact: HFContact = Field(default_factory=HFContact)
     solver: Solver = Field(default_factory=Solver)
     output: Output = Field(default_factory=Output)
 

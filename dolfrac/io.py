@@ -11,7 +11,9 @@ Per run, ``FieldWriter`` (or ``write_fields`` once per step) writes
 - ``cut_NNNN.bp`` (ADIOS2 VTX; ``cut_NNNN.pvd`` + ``.vtu`` when DOLFINx has no
   ADIOS2) per step: the cut mesh of that step with the discontinuous displacement
   ``u`` (DG1, Eq. (7) evaluated inside each sub-cell, so ParaView shows the crack
-  opening) and the sub-cell stresses ``sxx``, ``syy``, ``sxy``, ``vm`` (DG0, Pa).
+  opening), the sub-cell stresses ``sxx``, ``syy``, ``sxy``, ``vm`` (DG0, Pa) and
+  the contact state of the crack faces ``contact`` (DG0: 0 none, 1 open, 2 stick,
+  3 slip; ``contact_code``).
 
 ``write_table`` and ``write_json`` write on rank 0 only, atomically (``atomic_write``):
 a run killed at any instant leaves each of their files complete or absent.
@@ -32,6 +34,7 @@ import numpy as np
 from dolfinx import common, fem, io as dio
 from mpi4py import MPI
 
+from dolfrac.forms.contact import STATES, face_states
 from dolfrac.models.elastic import ElasticModel, State, cut_stresses, std_stresses
 from dolfrac.xfem import cut, evaluate
 
@@ -136,9 +139,42 @@ def _set_cells(f: fem.Function, values: np.ndarray) -> None:
     f.x.scatter_forward()
 
 
+def contact_code(state: State) -> np.ndarray:
+    """Per owned cut-mesh cell: 0, or 1 + the index in ``contact.STATES`` (1 open,
+    2 stick, 3 slip) of the contact state of the crack facets it borders (the highest
+    if several), from ``contact.face_states``."""
+    cm = state.es.cmesh
+    code = np.zeros(cm.topology.index_map(2).size_local)
+    if state.contact is not None:
+        fs = face_states(state.es, state.w, state.contact.params)
+        for j in (0, 1):
+            c = fs["cells"][:, j].astype(int)
+            own = c < len(code)
+            np.maximum.at(code, c[own], fs["state"][own] + 1.0)
+    return code
+
+
+def contact_rows(state: State) -> list[dict]:
+    """The contact state of every crack facet with contact (``contact.face_states``),
+    one row per facet, gathered on every rank: crack, x, y (m), s (arc length, m),
+    length (m), state (open / stick / slip), g_N, g_T (m), sigma_N, tau, tau_c (Pa)."""
+    if state.contact is None:
+        return []
+    fs = face_states(state.es, state.w, state.contact.params)
+    comm = state.es.comm
+    cols = {k: np.concatenate(comm.allgather(fs[k])) for k in ("crack", "s", "length", "state", "g_N", "g_T",
+                                                                 "sigma_N", "tau", "tau_c")}
+    x = np.concatenate(comm.allgather(fs["x"]))
+    order = np.lexsort((cols["s"], cols["crack"]))
+    return [{"crack": int(cols["crack"][i]), "x": x[i, 0], "y": x[i, 1], "s": cols["s"][i],
+             "length": cols["length"][i], "state": STATES[int(cols["state"][i])],
+             **{k: cols[k][i] for k in ("g_N", "g_T", "sigma_N", "tau", "tau_c")}} for i in order]
+
+
 def write_cut(path: Path, model: ElasticModel, state: State, t: float) -> Path:
-    """Write the cut mesh of ``state`` with the DG1 displacement ``u`` (m) and DG0
-    ``sxx``, ``syy``, ``sxy``, ``vm`` (Pa) at time ``t``: an ADIOS2 VTX folder
+    """Write the cut mesh of ``state`` with the DG1 displacement ``u`` (m), DG0
+    ``sxx``, ``syy``, ``sxy``, ``vm`` (Pa) and ``contact`` (``contact_code``: 0 no
+    contact face, 1 open, 2 stick, 3 slip) at time ``t``: an ADIOS2 VTX folder
     ``path`` (.bp) or, without ADIOS2, ``path`` with suffix .pvd (+ .pvtu/.vtu)."""
     path = Path(path)
     cm = state.es.cmesh
@@ -149,6 +185,8 @@ def write_cut(path: Path, model: ElasticModel, state: State, t: float) -> Path:
     for name in STRESS_NAMES:
         fields.append(_dg0(cm, name))
         _set_cells(fields[-1], comps[name])
+    fields.append(_dg0(cm, "contact"))
+    _set_cells(fields[-1], contact_code(state))
     if HAS_ADIOS2:
         with dio.VTXWriter(cm.comm, str(path), fields) as w:
             w.write(t)

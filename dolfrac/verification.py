@@ -306,7 +306,7 @@ def frictional_crack(phi: float, h: float = 0.2, L: float = 100.0, h_far: float 
     (``forms.contact``); cells of h along the crack growing to h_far over 30 m (a
     steeper grading makes it ~4 % too stiff). Returns (model, state, τ_eff) with
     τ_eff = τ − tan φ_f σ_n of the resolved far-field stresses (Pa)."""
-    from dolfrac.forms.contact import NFParameters, nf_face_terms
+    from dolfrac.forms.contact import ContactParameters, FaceContact
 
     c, d = FRICTIONAL, FRICTIONAL_DIRECTION
     md = meshing.build("plate", width=L, height=L, h=h_far,
@@ -315,7 +315,7 @@ def frictional_crack(phi: float, h: float = 0.2, L: float = 100.0, h_far: float 
                          [Constraint((1,), boundary=BOTTOM), Constraint((0,), point=(-L / 2, -L / 2))])
     sn, tau = analytic.resolved_stresses(c["sigma_y"], c["theta"])
     st = model.solve(xfem.Geometry([Crack([-c["a"] * d, c["a"] * d], kind="NF")], []),
-                     face_terms=nf_face_terms({0: NFParameters(c["k"], c["k"], phi)}))
+                     face_terms=FaceContact({0: ContactParameters(c["k"], c["k"], phi)}))
     return model, st, float(analytic.effective_shear(tau, sn, phi))
 
 

@@ -37,12 +37,15 @@ from dolfrac.propagation import advance as adv
 from dolfrac.solver import SolveError
 
 STATE_VERSION = 2
+ARRESTED = (" (an arrested tip reached a natural fracture and stays there: HF–NF junctions and crossing are not "
+            "modelled yet)")
 
 
 class Recorder:
     """The outputs of a run: rows kept in memory (``tip_rows``, ``step_rows``) and, with
-    an output folder, tips.csv, pressure.csv, steps/sifs_XXXX.csv, the ParaView series
-    and the restart states."""
+    an output folder, tips.csv, pressure.csv, steps/sifs_XXXX.csv, steps/contact_XXXX.csv
+    (the contact state of every crack facet with contact, ``io.contact_rows``), the
+    ParaView series and the restart states."""
 
     def __init__(self, out_dir: Path | None, setup: Setup, strategy, writer=None, comm=MPI.COMM_WORLD,
                  previous: tuple[list, list] = ([], [])):
@@ -79,6 +82,8 @@ class Recorder:
             dio.write_table(self.out / "pressure.csv", self.step_rows)
         dio.write_table(self.out / "steps" / f"sifs_{s.step:04d}.csv",
                         [{"tip": r["tip"], **rad} for r in s.sifs for rad in r["radii"]])
+        if s.state.contact is not None:
+            dio.write_table(self.out / "steps" / f"contact_{s.step:04d}.csv", dio.contact_rows(s.state))
         if self.writer is not None:
             self.writer.write(s.state, s.step, st.time(s))
         timer.add("output", time.perf_counter() - t0)
@@ -179,12 +184,13 @@ def _stop(setup: Setup, s: Solved, step: int, on_step) -> str | None:
         if reason:
             return reason
     geo = setup.geometry
-    states = [c.state[e] for c in geo.cracks for e in (0, 1) if c.state[e] != "none"]
+    states = [c.state[e] for c in geo.cracks for e in (0, 1) if c.state[e] not in ("none", "natural")]
     if not any(x == "active" for x in states):
         if not states:
             return "static solve" if setup.max_steps == 0 else "no crack tip"
         counts = {x: states.count(x) for x in sorted(set(states))}
-        return "no active tip: " + ", ".join(f"{n} {x}" for x, n in counts.items())
+        return "no active tip: " + ", ".join(f"{n} {x}" for x, n in counts.items()) + \
+            (ARRESTED if "arrested" in counts else "")
     if step >= setup.max_steps:
         return "static solve" if setup.max_steps == 0 else f"step limit ({setup.max_steps})"
     return None

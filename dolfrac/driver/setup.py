@@ -10,12 +10,14 @@ import numpy as np
 from mpi4py import MPI
 
 from dolfrac import meshing, xfem
+from dolfrac.forms.contact import ContactLaws, ContactParameters
 from dolfrac.forms.elasticity import Loads, Material
 from dolfrac.models.elastic import Constraint, ElasticModel
 from dolfrac.propagation import advance as adv
 from dolfrac.xfem.geometry import Cavity, Crack
 
 BOUNDARY_NAMES = ("left", "right", "bottom", "top")
+HF_PENALTY_FACTOR = 100.0  # default normal penalty of closed HF faces: k_N = 100 E'/h_min (Pa/m)
 
 
 class RunError(RuntimeError):
@@ -38,8 +40,9 @@ class Timer:
 
 @dataclass
 class Setup:
-    """Everything a run needs, built from a case (or in code): the elastic model, the
-    geometry it starts from, what stops a tip, the tip increment (m) and the step limit."""
+    """Everything a run needs, built from a case (or in code): the elastic model (with
+    the contact laws of the crack faces, ``ElasticModel.contact``), the geometry it
+    starts from, what stops a tip, the tip increment (m) and the step limit."""
 
     model: ElasticModel
     geometry: xfem.Geometry
@@ -57,11 +60,6 @@ def _inside(p, bounds, holes, tol=1e-12) -> bool:
 
 def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None) -> Setup:
     """Mesh, material, loads, constraints, cracks and cavities of a validated case."""
-    nf = [i for i, c in enumerate(case.crack) if c.kind == "NF"]
-    if nf:
-        raise RunError(f"crack[{nf[0]}].kind = 'NF': natural fractures do not run from case files yet (their "
-                       "frictional contact is dolfrac.forms.contact, verified by `dolfrac verify friction stick`; "
-                       "the driver's load stepping and HF-NF coupling are later work)")
     t0 = time.perf_counter()
     md = meshing.build(case.mesh.generator, comm=comm, **dict(case.mesh.params))
     if timer:
@@ -87,12 +85,31 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None) -> Setup:
         cracks.append(Crack(pts, tip_start=_inside(pts[0], md.bounds, md.holes),
                             tip_end=_inside(pts[-1], md.bounds, md.holes), kind=c.kind))
         for e, flag in ((0, cracks[-1].tip_start), (1, cracks[-1].tip_end)):
-            cracks[-1].state[e] = "active" if flag else "none"
+            # natural fractures do not grow (their tips have SIFs, but no propagation)
+            cracks[-1].state[e] = ("natural" if c.kind == "NF" else "active") if flag else "none"
     cavities = [Cavity(np.asarray(c.center, float), *c.axes, np.radians(c.angle_deg)) for c in case.cavity]
-    obstacles = adv.Obstacles(md.bounds, list(md.holes), cavities)
+    nf = nf_contact(case)
+    obstacles = adv.Obstacles(md.bounds, list(md.holes), cavities,
+                              natural={k: cracks[k].points.copy() for k in nf})
     p = case.propagation
+    model.contact = ContactLaws(nf, hf_contact(case, model))
     return Setup(model, xfem.Geometry(cracks, cavities), obstacles,
                  p.increment if p else 0.0, p.max_steps if (p and case.kind != "static") else 0)
+
+
+def nf_contact(case) -> dict[int, ContactParameters]:
+    """The contact law of each natural fracture k of the case (``[[crack]]`` kN, kT,
+    phi_f_deg, cf)."""
+    return {k: ContactParameters(c.kN, c.kT, np.radians(c.phi_f_deg), c.cf)
+            for k, c in enumerate(case.crack) if c.kind == "NF"}
+
+
+def hf_contact(case, model: ElasticModel) -> ContactParameters:
+    """The contact law of closed HF faces (``[hf_contact]``): k_N default 100 E'/h_min
+    (Pa/m, the normal penalty of the fluid-driven model), k_T default k_N."""
+    c = case.hf_contact
+    kN = c.kN if c.kN is not None else HF_PENALTY_FACTOR * model.material.E_prime / model.bg.hmin
+    return ContactParameters(kN, c.kT if c.kT is not None else kN, np.radians(c.phi_f_deg), c.cf)
 
 
 def hydraulic_model(case, setup: Setup):
@@ -113,8 +130,10 @@ def hydraulic_model(case, setup: Setup):
     injections = [Injection("inj", tuple(inj), on[0], Schedule.constant(f.Q_inj))]
 
     def make(kind):
+        c = setup.model.contact
         return HydraulicModel(setup.model, Fluid(f.mu, f.C_L), injections, geo, tip=TipCondition(kind, p.tip_distance),
-                              control=p.control, search=SearchSettings(tol=p.dt_tol, accept=max(0.01, p.dt_tol)))
+                              control=p.control, search=SearchSettings(tol=p.dt_tol, accept=max(0.01, p.dt_tol)),
+                              penalty=c.hf.kN, hf_contact=c.hf, nf_contact=c.nf)
 
     hm = make("lefm")
     if p.tip_asymptote == "auto":

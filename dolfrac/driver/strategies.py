@@ -21,6 +21,7 @@ import numpy as np
 from petsc4py import PETSc
 
 from dolfrac import propagation as prop
+from dolfrac.forms.contact import STATES, FaceContact, face_states
 from dolfrac.models.elastic import ElasticModel, State
 from dolfrac.propagation import advance as adv
 
@@ -48,6 +49,42 @@ class Solved:
         self.state.problem.destroy()
 
 
+INTERPENETRATION = 1e-6  # a crack is closed where its opening is below −1e-6 × its largest |opening|
+
+
+def interpenetrated(state: State, cracks: list[int]) -> bool:
+    """Whether the faces of any of ``cracks`` interpenetrate in ``state`` (an opening
+    below −``INTERPENETRATION`` × the crack's largest |opening|, at the Gauss points of
+    its facets, ``evaluate.crack_traces``). Collective."""
+    from mpi4py import MPI
+
+    from dolfrac.xfem import evaluate
+
+    comm = state.es.comm
+    for k in cracks:
+        w = evaluate.crack_traces(state.es, state.w, k)[1]
+        lo = comm.allreduce(float(w.min()) if len(w) else np.inf, op=MPI.MIN)
+        top = comm.allreduce(float(np.abs(w).max()) if len(w) else 0.0, op=MPI.MAX)
+        if lo < -INTERPENETRATION * top:
+            return True
+    return False
+
+
+def contact_summary(state: State) -> dict:
+    """Per crack with contact: the length (m) of its faces open, stuck and slipping
+    (``forms.contact.face_states``). Collective."""
+    from mpi4py import MPI
+
+    fs = face_states(state.es, state.w, state.contact.params)
+    comm = state.es.comm
+    out = {}
+    for k in state.contact.params:
+        on = fs["crack"] == k
+        out[f"crack {k}"] = {name: comm.allreduce(float(fs["length"][on & (fs["state"] == i)].sum()), op=MPI.SUM)
+                             for i, name in enumerate(STATES)}
+    return out
+
+
 def _active(geo, tips) -> np.ndarray:
     return np.array([geo.cracks[t.crack].state[0 if t.end == 0 else 1] == "active" for t in tips], dtype=bool)
 
@@ -57,16 +94,39 @@ def _open(sifs) -> np.ndarray:
 
 
 class LoadControlled:
-    """Static solve (no step) and quasi-static growth under fixed loads."""
+    """Static solve (no step) and quasi-static growth under fixed loads.
+
+    Crack faces in contact (``model.contact``): the natural fractures always carry
+    their contact law, solved by Newton in the same solve as the elasticity. Every step
+    is a new geometry under the same loads, and is solved in one load step from the
+    unloaded state: the penalty-Coulomb law remembers nothing but its stick/slip
+    history, which a single proportional load step does not have (no load stepping is
+    needed; with c_f = 0 the law is positively homogeneous, so the load factor λ scales
+    the contact solution exactly; with cohesion λ is that of the case loads). HF faces
+    get their contact law only when the solve without it interpenetrates them
+    (``interpenetrated``): an open crack is solved as before, in one linear solve."""
 
     kind = "propagation"
 
     def __init__(self, model: ElasticModel, increment: float):
         self.model, self.increment = model, increment
         self.timings: dict[str, float] = {}
+        self.newton = 0  # Newton iterations of the contact solves, over the run
+
+    def _solve(self, geo) -> State:
+        """The elastic state of ``geo`` with the contact laws its faces need."""
+        laws = self.model.contact
+        hf = [k for k, c in enumerate(geo.cracks) if c.kind == "HF"]
+        state = self.model.solve(geo, face_terms=FaceContact(laws.nf) if laws.nf else None)
+        if laws.hf is not None and hf and interpenetrated(state, hf):
+            state.problem.destroy()
+            state = self.model.solve(geo, face_terms=FaceContact({**laws.nf, **{k: laws.hf for k in hf}}))
+        if state.contact is not None:
+            self.newton += state.problem.counters.iterations
+        return state
 
     def solve(self, geo, step: int) -> Solved:
-        state = self.model.solve(geo)
+        state = self._solve(geo)
         t0 = time.perf_counter()
         sifs = self.model.sifs(state)
         state.timings["SIF"] = time.perf_counter() - t0
@@ -108,7 +168,10 @@ class LoadControlled:
 
     def summary(self, s: Solved) -> dict:
         lam = s.record["load_factor"]
-        return {"load_factor": lam if np.isfinite(lam) else None}
+        out = {"load_factor": lam if np.isfinite(lam) else None}
+        if s.state.contact is not None:
+            out.update(newton_iterations=self.newton, contact=contact_summary(s.state))
+        return out
 
     def snapshot(self) -> tuple[dict, dict]:
         return {}, {}
@@ -218,7 +281,8 @@ class FluidDriven:
 
     def summary(self, s: Solved) -> dict:
         return {"time_s": self.fs.t, "newton_iterations": self.totals["iterations"],
-                "dt_search_solves": self.totals["solves"], "newton_failures": self.totals["failures"]}
+                "dt_search_solves": self.totals["solves"], "newton_failures": self.totals["failures"],
+                "contact": contact_summary(s.state)}
 
     # -- restart --------------------------------------------------------------------
     def snapshot(self) -> tuple[dict, dict]:

@@ -1,30 +1,43 @@
-"""Frictional contact on closed crack faces (natural fractures), Eq. (10)-(11), in UFL.
+"""Frictional contact on closed crack faces, Eqs. (10), (11) and (16), in UFL.
 
-On the NF facets of the cut mesh, with the normal gap g_N = [[u]]·n (opening positive,
-``elasticity.opening``) and the tangential slip g_T = [[u]]·t, the faces transmit
+On the facets of a crack of the cut mesh, with the normal gap g_N = [[u]]·n (opening
+positive, ``elasticity.opening``) and the tangential slip g_T = [[u]]·m, the faces
+transmit
 
-    σ_N = k_N max(−g_N, 0)                         (penalty normal contact, compression),
-    τ   = k_T g_T                    if |k_T g_T| ≤ τ_c   (stick),
-    τ   = τ_c sign(g_T)              otherwise            (Coulomb slip),
+    σ_N = k_N max(−g_N, 0)                         (penalty normal contact, Eq. (10)),
+    τ   = 0                          if σ_N = 0           (open: no traction),
+    τ   = k_T g_T                    if |k_T g_T| ≤ τ_c   (stick, F_f < 0 of Eq. (11)),
+    τ   = τ_c sign(g_T)              otherwise            (Coulomb slip, F_f = 0),
     τ_c = c_f + tan φ_f σ_N                        (cohesion c_f, friction angle φ_f),
 
 for one load step from the unloaded state (the slip direction is that of the trial
-traction k_T g_T). The residual term is ∫ (−σ_N δg_N + τ δg_T) dΓ: the stored energy
-of the penalty springs, capped by the Coulomb strength. To try another friction law,
-pass ``strength(sigma_N) -> τ_c`` instead of ``coulomb``.
+traction k_T g_T; its Newton tangent is Eq. (16): k_N n⊗n + k_T m⊗m when stuck,
+k_N n⊗n + tan φ_f k_N sign(g_T) m⊗n when slipping). The traction on the '+' face is
+t⁺ = −σ_N ν⁺ − τ m (ν⁺ = n('+') its outward normal; t⁻ = −t⁺), and the residual term
+is −∫ t⁺·[[δu]] dΓ = ∫ (−σ_N δg_N + τ δg_T) dΓ. To try another friction law, pass
+``strength(sigma_N) -> τ_c`` instead of ``coulomb``.
+
+``FaceContact`` puts the law on the faces of chosen cracks (natural fractures; closed
+hydraulic-fracture faces in load-controlled runs): its residual for the Newton solve,
+its face tractions for the interaction integral (``forms.sif``), and the contact state
+(open / stick / slip) per crack facet for the outputs (``face_states``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import ufl
 from dolfinx import fem
+from dolfinx import mesh as dmesh
 
 from dolfrac.forms.elasticity import opening
-from dolfrac.xfem import fields, kinds
+from dolfrac.xfem import evaluate, fields, kinds
+
+HF_FRICTION_ANGLE = np.radians(30.0)  # default φ_f of closed HF faces (the case's [hf_contact] phi_f_deg)
+STATES = ("open", "stick", "slip")  # contact states; codes 1, 2, 3 in the ParaView field (0: no contact face)
 
 
 def coulomb(tan_phi, c_f) -> Callable:
@@ -33,41 +46,145 @@ def coulomb(tan_phi, c_f) -> Callable:
 
 
 def slip(jump_u, n_plus):
-    """Tangential slip g_T = [[u]]·t, t = (−n₂, n₁) of n = −n('+') (m)."""
-    return ufl.dot(jump_u, ufl.as_vector([n_plus[1], -n_plus[0]]))
+    """Tangential slip g_T = [[u]]·m, m = (n₂, −n₁) of n = n('+') (m)."""
+    return ufl.dot(jump_u, tangent(n_plus))
 
 
-def friction_terms(es, w, z, dS, kN, kT, strength: Callable, tag: int):
-    """Residual terms of the face tractions above on the NF faces tagged ``tag`` (test z)."""
-    n = ufl.FacetNormal(es.cmesh)("+")
-    jw, jz = fields.jump(es, w), fields.jump(es, z)
-    gN, gT = opening(jw, n), slip(jw, n)
-    sigma_n = kN * ufl.max_value(-gN, 0.0)
-    trial = kT * gT
+def tangent(n_plus):
+    """The unit tangent m = (ν₂, −ν₁) of a crack facet, ν = n('+')."""
+    return ufl.as_vector([n_plus[1], -n_plus[0]])
+
+
+def contact_law(jump_u, n_plus, kN, kT, strength: Callable):
+    """(σ_N, τ) (Pa) of the penalty contact and Coulomb friction of the module
+    docstring for the jump [[u]] across a facet with normal n('+'): compression σ_N ≥ 0
+    and the tangential traction τ along m, zero where the faces are apart."""
+    sigma_n = kN * ufl.max_value(-opening(jump_u, n_plus), 0.0)
+    trial = kT * slip(jump_u, n_plus)
     tau_c = strength(sigma_n)
-    tau = ufl.conditional(ufl.le(abs(trial), tau_c), trial, tau_c * ufl.sign(trial))
-    return (-sigma_n * opening(jz, n) + tau * slip(jz, n)) * dS(tag)
+    stuck_or_slipping = ufl.conditional(ufl.le(abs(trial), tau_c), trial, tau_c * ufl.sign(trial))
+    return sigma_n, ufl.conditional(ufl.gt(sigma_n, 0.0), stuck_or_slipping, 0.0)
+
+
+def face_traction(sigma_n, tau, n_plus):
+    """Traction t⁺ = −σ_N ν⁺ − τ m (Pa) of the faces on the '+' side (t⁻ = −t⁺)."""
+    return -sigma_n * n_plus - tau * tangent(n_plus)
 
 
 @dataclass(frozen=True)
-class NFParameters:
-    """Contact and friction of one natural fracture: penalties k_N, k_T (Pa/m), friction
-    angle φ_f (rad), cohesion c_f (Pa)."""
+class ContactParameters:
+    """Contact and friction of the faces of one crack: penalties k_N, k_T (Pa/m),
+    friction angle φ_f (rad), cohesion c_f (Pa)."""
 
     kN: float
     kT: float
     phi_f: float
     c_f: float = 0.0
 
+    def __post_init__(self):
+        for name in ("kN", "kT"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}: must be > 0 (got {getattr(self, name)})")
+        if not 0 <= self.phi_f < np.pi / 2:
+            raise ValueError(f"phi_f: must be in [0, π/2) rad (got {self.phi_f})")
+        if not self.c_f >= 0:
+            raise ValueError(f"c_f: must be >= 0 (got {self.c_f})")
 
-def nf_face_terms(params: dict[int, NFParameters]) -> Callable:
-    """``face_terms(es, w, z, dS)`` for ``ElasticModel.solve``: ``friction_terms`` on the
-    faces of each natural fracture k (crack index → ``NFParameters``), the parameters
-    as Constants on each cut mesh."""
-    def terms(es, w, z, dS):
+    def tau(self, sigma_n: np.ndarray, g_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(τ, τ_c) (Pa) of the law for compressions σ_N and slips g_T (numpy)."""
+        tau_c = self.c_f + np.tan(self.phi_f) * sigma_n
+        trial = self.kT * g_t
+        tau = np.where(np.abs(trial) <= tau_c, trial, tau_c * np.sign(trial))
+        return np.where(sigma_n > 0, tau, 0.0), tau_c
+
+
+@dataclass(frozen=True)
+class ContactLaws:
+    """The contact laws of a model's crack faces: of each natural fracture (crack
+    index → parameters) and of closed hydraulic-fracture faces (None: they carry no
+    contact traction)."""
+
+    nf: dict[int, ContactParameters] = field(default_factory=dict)
+    hf: ContactParameters | None = None
+
+
+class FaceContact:
+    """The contact law on the faces of the cracks k of ``params`` (crack index →
+    ``ContactParameters``; faces tagged ``kinds.face_tag(k)``). Callable as the
+    ``face_terms(es, w, z, dS)`` of ``ElasticModel.solve``. Its parameters become
+    ``fem.Constant``s on each cut mesh, so one compiled form serves every value."""
+
+    def __init__(self, params: dict[int, ContactParameters]):
+        if not params:
+            raise ValueError("FaceContact: needs the parameters of at least one crack")
+        self.params = dict(sorted(params.items()))
+
+    def _law(self, es, w, k):
+        p = self.params[k]
+        kn, kt, tan_phi, cf = (fem.Constant(es.cmesh, float(v)) for v in (p.kN, p.kT, np.tan(p.phi_f), p.c_f))
+        n = ufl.FacetNormal(es.cmesh)("+")
+        return contact_law(fields.jump(es, w), n, kn, kt, coulomb(tan_phi, cf)), n
+
+    def tractions(self, es, w) -> list[tuple]:
+        """[(t⁺, (tag,))]: the contact traction on the '+' faces of each crack (UFL, Pa)
+        and its face tag, for the face term of the interaction integral."""
         out = []
-        for k, p in sorted(params.items()):
-            kn, kt, tan_phi, cf = (fem.Constant(es.cmesh, float(v)) for v in (p.kN, p.kT, np.tan(p.phi_f), p.c_f))
-            out.append(friction_terms(es, w, z, dS, kn, kt, coulomb(tan_phi, cf), kinds.face_tag(k)))
-        return sum(out[1:], out[0])
-    return terms
+        for k in self.params:
+            (sigma_n, tau), n = self._law(es, w, k)
+            out.append((face_traction(sigma_n, tau, n), (kinds.face_tag(k),)))
+        return out
+
+    def __call__(self, es, w, z, dS):
+        """The residual −∫ t⁺·[[δu]] dΓ over the faces of every crack (test z)."""
+        jz = fields.jump(es, z)
+        terms = [-ufl.dot(t, jz) * dS(tags) for t, tags in self.tractions(es, w)]
+        return sum(terms[1:], terms[0])
+
+
+def face_states(es, w: fem.Function, params: dict[int, ContactParameters]) -> dict[str, np.ndarray]:
+    """The contact state at the midpoint of every owned facet of the cracks in
+    ``params``, oriented by each crack (n its left normal, m = (n₂, −n₁) its direction
+    of increasing arc length): jump [[u]] = u(left) − u(right), gap g_N = [[u]]·n and
+    slip g_T = [[u]]·m (m), σ_N, the shear traction τ in the sense of g_T and τ_c (Pa),
+    and the state (``STATES``). Keys: "crack",
+    "facet", "x" (n, 2), "s" (arc length, m), "length" (m), "g_N", "g_T", "sigma_N",
+    "tau", "tau_c", "state" (index into ``STATES``), "cells" (n, 2) (the cut cells on
+    either side)."""
+    cm = es.cmesh
+    cm.topology.create_connectivity(1, 2)
+    f2c = cm.topology.connectivity(1, 2)
+    X = cm.geometry.x[:, :2]
+    cols = {k: [] for k in ("crack", "facet", "x", "s", "length", "g_N", "g_T", "sigma_N", "tau", "tau_c",
+                            "state", "cells")}
+    for k, p in params.items():
+        f = es.imesh.crack_facets.get(k, np.empty(0, np.int32))
+        crack = es.geo.cracks[k]
+        if len(f):
+            gv = dmesh.entities_to_geometry(cm, 1, f.astype(np.int32))
+            a, b = X[gv[:, 0]], X[gv[:, 1]]
+            xm = 0.5 * (a + b)
+            cells = np.stack([f2c.array[f2c.offsets[f]], f2c.array[f2c.offsets[f] + 1]], axis=1)
+            cent = X[cm.geometry.dofmaps[0][cells[:, 0]]].mean(axis=1)
+            left0 = crack.signed_distance(cent) > 0  # is cells[:, 0] on the left of the crack?
+            cells = np.where(left0[:, None], cells, cells[:, ::-1])
+            n = np.stack([-(b - a)[:, 1], (b - a)[:, 0]], axis=1) / np.linalg.norm(b - a, axis=1)[:, None]
+            off = X[cm.geometry.dofmaps[0][cells[:, 0]]].mean(axis=1) - xm
+            n *= np.sign(np.einsum("ij,ij->i", off, n))[:, None]  # the facet normal towards the left cell
+            jump = evaluate.facet_trace(es, w, cells[:, 0], xm) - evaluate.facet_trace(es, w, cells[:, 1], xm)
+            g_n, g_t = np.einsum("ij,ij->i", jump, n), jump[:, 0] * n[:, 1] - jump[:, 1] * n[:, 0]
+        else:
+            xm, cells, g_n, g_t = np.empty((0, 2)), np.empty((0, 2), int), np.empty(0), np.empty(0)
+            a = b = xm
+        sigma_n = p.kN * np.maximum(-g_n, 0.0)
+        tau, tau_c = p.tau(sigma_n, g_t)
+        state = np.where(sigma_n <= 0, 0, np.where(np.abs(p.kT * g_t) <= tau_c, 1, 2))
+        for key, v in (("crack", np.full(len(f), k)), ("facet", f), ("x", xm), ("s", crack.arc_length(xm)
+                       if len(f) else np.empty(0)), ("length", np.linalg.norm(b - a, axis=1)), ("g_N", g_n),
+                       ("g_T", g_t), ("sigma_N", sigma_n), ("tau", tau), ("tau_c", tau_c), ("state", state),
+                       ("cells", cells)):
+            cols[key].append(v)
+    out = {k: np.concatenate(v) if v else np.empty(0) for k, v in cols.items()}
+    for key, shape in (("x", (0, 2)), ("cells", (0, 2))):
+        if not len(out[key]):
+            out[key] = np.empty(shape)
+    return out

@@ -11,7 +11,8 @@ length over the step (Eq. (4), integrated exactly). The old storage ∫ q w_n, t
 leak-off and the injection do not depend on the unknowns: they are assembled in numpy
 on the fluid nodes (``hydraulic``). The fluid pushes the faces apart with p, and a
 penalty k_N·max(−w, 0) keeps them from interpenetrating (a closed HF under in-situ
-compression, before it is pressurised).
+compression, before it is pressurised); where they touch, Coulomb friction keeps them
+from sliding freely (``forms.contact``).
 
 To try another flow law (a power-law fluid, a different aperture law), pass a function
 ``law(w, mu) -> conductivity`` instead of ``cubic_law``: nothing else changes.
@@ -23,6 +24,7 @@ from collections.abc import Callable
 
 import ufl
 
+from dolfrac.forms.contact import contact_law, slip
 from dolfrac.forms.elasticity import opening
 from dolfrac.xfem import fields
 
@@ -54,10 +56,12 @@ def hydraulic_aperture(w, w_res, w_eps):
 
 
 def fluid_terms(es, w, z, dS, dt, mu, penalty, law: Callable = cubic_law, w_res=0.0, w_eps=1e-12,
-                stab=0.0):
+                stab=0.0, friction: tuple | None = None):
     """Residual terms of the coupled problem on the HF faces: the lubrication of
     Eq. (6) (test: pressure component of z) and the face load of Eq. (5) (test: the
-    displacement of z): −∫ (p + k_N max(−w, 0)) [[δu]]·n dΓ. The conductivity is
+    displacement of z): −∫ (p + k_N max(−w, 0)) [[δu]]·n dΓ; with ``friction`` =
+    (k_T, strength), the Coulomb friction of the closed faces, ∫ τ [[δu]]·m dΓ
+    (``contact.contact_law``: τ = 0 where the faces are apart, Eqs. (11), (16)). The conductivity is
     ``law`` of the ``hydraulic_aperture`` (residual aperture ``w_res``, m; ``w_eps``,
     m, smooths max(w, 0)). ``stab`` (m³/Pa) adds ∫ stab ∂q/∂s ∂p/∂s, a pressure-Laplacian
     stabilisation (β h³/E′, as for equal-order mixed problems): where the faces are
@@ -71,4 +75,7 @@ def fluid_terms(es, w, z, dS, dt, mu, penalty, law: Callable = cubic_law, w_res=
     lub = (q("+") * aperture + (dt * law(hydraulic_aperture(aperture, w_res, w_eps), mu) + stab)
            * tangential_derivative(q, n("+")) * tangential_derivative(p, n("+")))
     load = -(p("+") + penalty * ufl.max_value(-aperture, 0.0)) * opening(fields.jump(es, z), n("+"))
+    if friction is not None:
+        _, tau = contact_law(fields.jump(es, w), n("+"), penalty, *friction)
+        load = load + tau * slip(fields.jump(es, z), n("+"))
     return (lub + load) * dS(es.hf_tags)

@@ -7,8 +7,9 @@ q(r) = (1 − r²/R²)² for r < R (q = 1 at the tip, C¹ at r = R),
         − ∫_{Γ+ ∪ Γ−} t_i u^aux_i,1 q dΓ,
     K_I = E' I(mode I, K^aux = 1)/2,   K_II = E' I(mode II)/2,
 
-where t = σ·ν = −p ν is the traction on the loaded crack faces (outward normal ν);
-the auxiliary Williams fields are traction free there. The J-integral
+where t = σ·ν is the traction on the loaded crack faces (outward normal ν): −p ν of a
+pressure, the contact tractions of closed faces (``forms.contact``, t⁻ = −t⁺); the
+auxiliary Williams fields are traction free there. The J-integral
 J = ∫_A (σ_ij u_i,1 − W δ_1j) q,_j dA − ∫ t_i u_i,1 q dΓ cross-checks
 J = (K_I² + K_II²)/E'. The crack faces inside A are assumed straight (along e).
 """
@@ -103,9 +104,13 @@ class SIFEvaluator:
     the solution fields. One compiled form per mesh and quantity serves every tip,
     radius and mode (all of them are ``fem.Constant``s)."""
 
-    def __init__(self, es, mat: Material, u_bg, w, sigma_bg, sigma_cut, pressures: dict[int, float] | None = None):
+    def __init__(self, es, mat: Material, u_bg, w, sigma_bg, sigma_cut, pressures: dict[int, float] | None = None,
+                 tractions: list[tuple] = ()):
         """The loaded crack faces: with a fluid, the pressure field on every HF
-        (``fields.pressure``); else ``pressures``, crack index → pressure (Pa)."""
+        (``fields.pressure``); else ``pressures``, crack index → pressure (Pa); and
+        ``tractions``, [(t⁺, tags)]: a traction (UFL vector on the '+' side, Pa; −t⁺ on
+        the '−' side) on the faces of ``tags``, e.g. the contact tractions of
+        ``forms.contact.FaceContact.tractions``."""
         self.es, self.mat = es, mat
         bg = es.bg
         self.cb, self.cc = _TipConstants.create(bg.mesh), _TipConstants.create(es.cmesh)
@@ -119,14 +124,15 @@ class SIFEvaluator:
         n = ufl.FacetNormal(es.cmesh)
         S = self.side
         if es.with_pressure:
-            loaded = [(fields.pressure(es, w), es.hf_tags)] if es.hf_tags else []
+            loaded = [(-fields.pressure(es, w)("+") * n("+"), es.hf_tags)] if es.hf_tags else []
         else:
-            loaded = [(fem.Constant(es.cmesh, float(p)), (kinds.face_tag(k),)) for k, p in (pressures or {}).items()]
+            loaded = [(-fem.Constant(es.cmesh, float(p)) * n("+"), (kinds.face_tag(k),))
+                      for k, p in (pressures or {}).items()]
         I_cut = J_cut = 0
-        for p, tags in loaded:  # the face term: t = −p ν on the loaded faces inside the disk
+        for t_plus, tags in loaded + list(tractions):  # the face term: t = −p ν, contact, on the faces inside the disk
             fcut = jcut = 0
             for sd in ("+", "-"):
-                t = -p(sd) * n(sd)
+                t = t_plus if sd == "+" else -t_plus
                 fcut += ufl.dot(t, face_aux_derivative(xc, self.cc, mat, S(sd))) * weight(xc, self.cc)(sd)
                 gu = ufl.grad(fields.facet_displacement(es, w, None))(sd)
                 jcut += ufl.dot(t, gu * self.cc.e) * weight(xc, self.cc)(sd)

@@ -21,6 +21,7 @@ from mpi4py import MPI
 
 from dolfrac import solver as slv
 from dolfrac.forms import elasticity as el
+from dolfrac.forms.contact import ContactLaws, FaceContact
 from dolfrac.forms.sif import SIFEvaluator
 from dolfrac.meshing import MeshData
 from dolfrac.xfem import cut, evaluate
@@ -51,6 +52,12 @@ class State:
     sigma_cut: Callable
     timings: dict = field(default_factory=dict)
     sif_evaluator: SIFEvaluator | None = None  # built on the first ``sifs`` (its forms serve every re-solve)
+    contact: FaceContact | None = None  # the contact law on crack faces the state was solved with
+
+    def face_tractions(self) -> list[tuple]:
+        """[(t⁺, tags)] of the contact on crack faces (``FaceContact.tractions``), for
+        the face term of the interaction integral; [] without contact."""
+        return self.contact.tractions(self.es, self.w) if self.contact is not None else []
 
 
 class ElasticModel:
@@ -74,6 +81,9 @@ class ElasticModel:
         self.sigma_bg = constitutive(fem.Constant(m, material.E), fem.Constant(m, material.nu), material.plane)
         self.lc_bg = el.LoadConstants.create(m, loads, self.boundary_ids)
         self._affine: bool | None = None  # is the elastic law affine (``with_face_terms``)?
+        # the contact laws of the crack faces (natural fractures, closed HF faces) that the
+        # run strategies solve with (``driver.setup`` sets them from the case)
+        self.contact = ContactLaws()
 
     def _constrained_nodes(self, constraints: list[Constraint]) -> list[np.ndarray]:
         """Local node indices constrained in x and in y."""
@@ -114,11 +124,13 @@ class ElasticModel:
         F_bg, F_cut = el.residuals(es, u_bg, w, self.sigma_bg, sigma_cut, self.loads, self.lc_bg, lc_cut)
         return u_bg, w, sigma_cut, F_bg, F_cut
 
-    def solve(self, geo: Geometry, face_terms: Callable | None = None) -> State:
+    def solve(self, geo: Geometry, face_terms: FaceContact | None = None) -> State:
         """Build the enriched system on ``geo`` and solve it (SolveError on failure).
-        ``face_terms(es, w, z, dS)``: nonlinear crack-face terms (test z), e.g. the
-        frictional contact of natural fractures (``forms.contact.nf_face_terms``):
-        then Newton, with the affine elasticity's Jacobian assembled once."""
+        ``face_terms``: the contact law on crack faces (``forms.contact.FaceContact``:
+        penalty contact and Coulomb friction of natural fractures and closed
+        hydraulic-fracture faces), a nonlinear face term ``face_terms(es, w, z, dS)``
+        (test z): then Newton, with the affine elasticity's Jacobian assembled once;
+        its tractions load the faces in the interaction integral (``sifs``)."""
         t = {}
         t0 = time.perf_counter()
         es = self.space(geo)
@@ -135,7 +147,7 @@ class ElasticModel:
                                       linear=face_terms is None)
         t["forms+assembly"] = time.perf_counter() - t0
         problem.solve()
-        return State(es, u_bg, w, problem, self.sigma_bg, sigma_cut, t)
+        return State(es, u_bg, w, problem, self.sigma_bg, sigma_cut, t, contact=face_terms)
 
     def with_face_terms(self, F_bg, u_bg, F_cut, w, F_faces):
         """(F_cut, F_faces) for ``EnrichedProblem``: the nonlinear face terms kept
@@ -156,7 +168,8 @@ class ElasticModel:
         es = state.es
         if state.sif_evaluator is None:
             state.sif_evaluator = SIFEvaluator(es, self.material, state.u_bg, state.w, state.sigma_bg,
-                                               state.sigma_cut, pressures=self.loads.pressures)
+                                               state.sigma_cut, pressures=self.loads.pressures,
+                                               tractions=state.face_tractions())
         ev = state.sif_evaluator
         out = []
         for t, tip in enumerate(es.tips):

@@ -39,6 +39,7 @@ from petsc4py import PETSc
 from dolfrac import analytic
 from dolfrac import solver as slv
 from dolfrac.forms import elasticity as el
+from dolfrac.forms.contact import HF_FRICTION_ANGLE, ContactParameters, FaceContact, coulomb
 from dolfrac.forms.lubrication import cubic_law, fluid_terms
 from dolfrac.models.elastic import ElasticModel, State
 from dolfrac.models.injection import Injection
@@ -165,6 +166,9 @@ class HydraulicModel:
     """Elasticity + lubrication on every HF crack of the geometry, fed at ``injections``.
 
     ``penalty`` k_N (Pa/m) of the face contact (default 100 E'/h_min);
+    ``hf_contact``: the Coulomb friction of closed HF faces (its k_T, φ_f, c_f; k_N is
+    ``penalty``; default k_T = k_N, φ_f = 30°, c_f = 0); ``nf_contact``: crack index →
+    the contact law of each natural fracture (it carries no fluid);
     ``residual_aperture`` w_r (m) of closed walls in the flow law
     (``lubrication.hydraulic_aperture``); ``stabilization`` β of the pressure
     stabilisation β h³/E' (``lubrication.fluid_terms``); ``tip``: the propagation
@@ -176,7 +180,8 @@ class HydraulicModel:
     def __init__(self, elastic: ElasticModel, fluid: Fluid, injections: list[Injection], geo: Geometry,
                  penalty: float | None = None, law=cubic_law, options: dict | None = None,
                  residual_aperture: float = 1e-7, stabilization: float = 10.0, tip: TipCondition = TipCondition(),
-                 control: str = "toughness", search: timestep.SearchSettings = timestep.SearchSettings()):
+                 control: str = "toughness", search: timestep.SearchSettings = timestep.SearchSettings(),
+                 hf_contact: ContactParameters | None = None, nf_contact: dict[int, ContactParameters] | None = None):
         self.el, self.fluid, self.injections = elastic, fluid, list(injections)
         self.law, self.tip, self.search = law, tip, search
         if control not in ("toughness", "mass-balance"):
@@ -190,6 +195,12 @@ class HydraulicModel:
         self.stabilization = float(stabilization)
         mat = elastic.material
         self.penalty = penalty if penalty is not None else 100.0 * mat.E_prime / elastic.bg.hmin
+        hf = hf_contact or ContactParameters(self.penalty, self.penalty, HF_FRICTION_ANGLE)
+        self.hf_contact = ContactParameters(self.penalty, hf.kT, hf.phi_f, hf.c_f)
+        self.nf_contact = dict(nf_contact or {})
+        for k in self.nf_contact:
+            if geo.cracks[k].kind != "NF":
+                raise ValueError(f"nf_contact: crack {k} is not a natural fracture")
         self.hf = [k for k, c in enumerate(geo.cracks) if c.kind == "HF"]
         for inj in self.injections:
             if inj.crack not in self.hf:
@@ -223,9 +234,18 @@ class HydraulicModel:
         dt = fem.Constant(cm, 1.0)
         w_res = fem.Constant(cm, self.residual_aperture)
         _, _, dS = el.cut_measures(es)
-        F_fluid = fluid_terms(es, w, ufl.TestFunction(es.W), dS, dt, fem.Constant(cm, self.fluid.mu),
+        z = ufl.TestFunction(es.W)
+        hf = self.hf_contact
+        kT, tan_phi, cf = (fem.Constant(cm, float(v)) for v in (hf.kT, np.tan(hf.phi_f), hf.c_f))
+        F_fluid = fluid_terms(es, w, z, dS, dt, fem.Constant(cm, self.fluid.mu),
                               fem.Constant(cm, self.penalty), self.law, w_res,
-                              stab=fem.Constant(cm, self.stabilization * m.bg.hmin**3 / m.material.E_prime))
+                              stab=fem.Constant(cm, self.stabilization * m.bg.hmin**3 / m.material.E_prime),
+                              friction=(kT, coulomb(tan_phi, cf)))
+        if self.nf_contact:
+            F_fluid = F_fluid + FaceContact(self.nf_contact)(es, w, z, dS)
+        # the contact tractions of the interaction integral and the contact outputs: the
+        # same law on the HF faces (k_N the penalty) and the NF faces
+        contact = FaceContact({**{k: hf for k in self.hf}, **self.nf_contact})
         held = m.constrained_dofs(es)
         if frozen_pressure:
             held = np.union1d(held, es.columns.owned("p"))
@@ -234,7 +254,7 @@ class HydraulicModel:
         pb = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, petsc_options_prefix=m.prefix + "hf_", F_faces=F_fluid,
                                  source=source, column_loads=self._wellbore_walls(es),
                                  constraints=slv.Constraints(held), petsc_options={**self.options, **m.petsc_options})
-        return Coupled(pb, State(es, u_bg, w, pb, m.sigma_bg, sigma_cut), dt, w_res, source)
+        return Coupled(pb, State(es, u_bg, w, pb, m.sigma_bg, sigma_cut, contact=contact), dt, w_res, source)
 
     def _wellbore_walls(self, es) -> tuple[slv.ColumnLoad, ...]:
         """A meshed wellbore an HF runs through carries the wellbore pressure p_w on its

@@ -3,10 +3,12 @@
 A tip advances by a given length in its kinked direction (``advance``); a new segment
 that leaves the solid is cut where it does: at a level-set cavity the tip penetrates
 (Eq. (9) enrichment from then on), at the outer boundary or a meshed hole it leaves
-the domain (``grow`` records the state).
+the domain (``grow`` records the state). A new segment that would reach a natural
+fracture is not taken: the tip stays where it is, "arrested" (the HF–NF junction and
+the crossing criterion are not modelled yet).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -16,11 +18,27 @@ from dolfrac.xfem.geometry import Cavity
 @dataclass
 class Obstacles:
     """What stops a tip: the domain rectangle (xmin, ymin, xmax, ymax), meshed holes
-    ((cx, cy), r) and level-set cavities (``levelset.Cavity``)."""
+    ((cx, cy), r), level-set cavities (``levelset.Cavity``) and natural fractures
+    (crack index → polyline points (n, 2), m)."""
 
     bounds: tuple[float, float, float, float]
     holes: list
     cavities: list
+    natural: dict[int, np.ndarray] = field(default_factory=dict)
+
+
+def segment_polyline_hit(p: np.ndarray, q: np.ndarray, pts: np.ndarray) -> float:
+    """The first t ∈ (0, 1] at which the segment p + t(q − p) meets the polyline
+    ``pts`` (a crossing or a touch), inf if it does not."""
+    a, b = pts[:-1], pts[1:]
+    d, e = q - p, b - a
+    den = d[0] * e[:, 1] - d[1] * e[:, 0]
+    ap = a - p
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (ap[:, 0] * e[:, 1] - ap[:, 1] * e[:, 0]) / den
+        u = (ap[:, 0] * d[1] - ap[:, 1] * d[0]) / den
+    hit = (den != 0) & (t > 0) & (t <= 1) & (u >= 0) & (u <= 1)
+    return float(t[hit].min()) if hit.any() else np.inf
 
 
 def kinked_direction(direction: np.ndarray, alpha: float) -> np.ndarray:
@@ -48,6 +66,10 @@ def _exit_parameter(p: np.ndarray, q: np.ndarray, obs: Obstacles) -> tuple[float
         ts = cav.segment_intersections(p, q)
         if len(ts) and ts[0] < best[0]:
             best = (float(ts[0]), "penetrated", j)
+    for k, pts in obs.natural.items():
+        t = segment_polyline_hit(p, q, pts)
+        if t < best[0]:
+            best = (t, "arrested", k)
     return best
 
 
@@ -58,13 +80,16 @@ def advance(p: np.ndarray, direction: np.ndarray, alpha: float, increment: float
     If the new segment leaves the solid, it is cut where it does: for a cavity the
     crack is prolonged by ``overshoot`` (m) into it (the tip then lies inside the
     cavity boundary; event "penetrated", cavity index), for the outer boundary or a
-    meshed hole by ``overshoot`` beyond it (event "left-domain"). Otherwise the event
-    is "active"."""
+    meshed hole by ``overshoot`` beyond it (event "left-domain"). If it first meets a
+    natural fracture, the tip stays at p (event "arrested", the NF's crack index).
+    Otherwise the event is "active"."""
     dnew = kinked_direction(direction, alpha)
     q = p + increment * dnew
     t, event, j = _exit_parameter(p, q, obs)
     if not np.isfinite(t):
         return q, "active", -1
+    if event == "arrested":
+        return p.copy(), event, j
     return p + (t * increment + overshoot) * dnew, event, j
 
 
@@ -77,12 +102,16 @@ def past_cavities(tip, cavities) -> bool:
 def grow(geo, tip, q: np.ndarray, event: str, cavity: int) -> None:
     """Apply an ``advance`` to the geometry (``enrichment.Geometry``): append the new
     tip position; a tip that penetrated a cavity or left the domain stops (it is no
-    longer singular) and records its state."""
+    longer singular) and records its state; an arrested tip stays where it is (still
+    a tip) with state "arrested"."""
     crack = geo.cracks[tip.crack]
+    e = 0 if tip.end == 0 else 1
+    if event == "arrested":
+        crack.state[e] = event
+        return
     crack.advance(tip.end, q)
     if event == "active":
         return
-    e = 0 if tip.end == 0 else 1
     crack.state[e] = event
     if e == 0:
         crack.tip_start = False
