@@ -298,25 +298,38 @@ FRICTIONAL = {"a": 5.0, "theta": np.radians(50.0), "E": 20e9, "nu": 0.2, "sigma_
 FRICTIONAL_DIRECTION = np.array([np.cos(FRICTIONAL["theta"]), np.sin(FRICTIONAL["theta"])])  # along the crack
 
 
-def frictional_crack(phi: float, h: float = 0.2, L: float = 100.0, h_far: float = 2.0):
-    """The frictional crack of the paper's Section 3 (Fig. 9) and of verification.md: a
-    closed crack 2a = 10 m at 50° through the centre of an L square under σy = 5 MPa
-    compression on the top edge (bottom roller, bottom-left corner fixed in x),
-    E = 20 GPa, ν = 0.2, c_f = 0, k_N = k_T = 1e4 GPa/m, friction angle φ_f
-    (``forms.contact``); cells of h along the crack growing to h_far over 30 m (a
-    steeper grading makes it ~4 % too stiff). Returns (model, state, τ_eff) with
-    τ_eff = τ − tan φ_f σ_n of the resolved far-field stresses (Pa)."""
-    from dolfrac.forms.contact import ContactParameters, FaceContact
-
+def frictional_case(phi_deg: float, h: float = 0.2, L: float = 100.0, h_far: float = 2.0) -> dict:
+    """The case file (as a dict) of the frictional crack of the paper's Section 3
+    (Fig. 9; ``demos/frictional_crack.toml`` is this case with φ_f = 18°): a closed
+    natural fracture 2a = 10 m at 50° through the centre of an L square under
+    σy = 5 MPa compression on the top edge (bottom roller, bottom-left corner fixed in
+    x), E = 20 GPa, ν = 0.2, plane strain, c_f = 0, k_N = k_T = 1e4 GPa/m, friction
+    angle ``phi_deg``; cells of h along the crack growing to h_far over 30 m (a
+    steeper grading makes it ~4 % too stiff)."""
     c, d = FRICTIONAL, FRICTIONAL_DIRECTION
-    md = meshing.build("plate", width=L, height=L, h=h_far,
-                       refine=[{"segment": [(-c["a"] * d).tolist(), (c["a"] * d).tolist()], "h": h, "width": 30.0}])
-    model = ElasticModel(md, Material(c["E"], c["nu"]), Loads(tractions={TOP: (0.0, -c["sigma_y"])}),
-                         [Constraint((1,), boundary=BOTTOM), Constraint((0,), point=(-L / 2, -L / 2))])
+    ends = [(-c["a"] * d).tolist(), (c["a"] * d).tolist()]
+    return {"case": {"name": "frictional_crack", "kind": "static"},
+            "mesh": {"generator": "plate", "params": {"width": L, "height": L, "h": h_far,
+                                                      "refine": [{"segment": ends, "h": h, "width": 30.0}]}},
+            "material": {"E": c["E"], "nu": c["nu"], "plane": "strain"},
+            "traction": [{"boundary": "top", "value": [0.0, -c["sigma_y"]]}],
+            "bc": [{"boundary": "bottom", "type": "roller_y"}, {"type": "point_roller_x", "point": [-L / 2, -L / 2]}],
+            "crack": [{"kind": "NF", "points": ends, "phi_f_deg": phi_deg, "cf": 0.0, "kN": c["k"], "kT": c["k"]}],
+            "output": {"figure": False}}
+
+
+def frictional_crack(phi: float, h: float = 0.2, L: float = 100.0, h_far: float = 2.0):
+    """``frictional_case`` solved as ``dolfrac run`` solves it (``driver.build`` and the
+    load-controlled step's contact solve). Returns (model, state, τ_eff) with
+    τ_eff = τ − tan φ_f σ_n of the resolved far-field stresses (Pa)."""
+    from dolfrac import driver
+    from dolfrac.case import parse_case
+
+    setup = driver.build(parse_case(frictional_case(float(np.degrees(phi)), h, L, h_far)))
+    st = driver.LoadControlled(setup.model, 0.0).solve_state(setup.geometry)
+    c = FRICTIONAL
     sn, tau = analytic.resolved_stresses(c["sigma_y"], c["theta"])
-    st = model.solve(xfem.Geometry([Crack([-c["a"] * d, c["a"] * d], kind="NF")], []),
-                     face_terms=FaceContact({0: ContactParameters(c["k"], c["k"], phi)}))
-    return model, st, float(analytic.effective_shear(tau, sn, phi))
+    return setup.model, st, float(analytic.effective_shear(tau, sn, phi))
 
 
 @functools.lru_cache(maxsize=4)  # ``stick`` compares with the sliding case ``friction`` solved
@@ -358,6 +371,19 @@ def friction(h: float = 0.2, L: float = 100.0) -> Iterator[dict]:
     yield _row("friction", "normal jump / slip (mean)", r["normal"] / r["slip"], 0.0, 1e-3, t0, absolute=True)
 
 
+def closed(h: float = 0.2, L: float = 100.0) -> Iterator[dict]:
+    """The sliding frictional crack (``friction``): closed, so K_I = 0 (|K_I| ≤ 1 % of
+    |K_II|, the contact tractions in the interaction integral), and
+    K_II = τ_eff √(πa) (3 %), at both tips."""
+    t0 = time.perf_counter()
+    model, st, tau_eff = frictional_crack(FRICTION_PHI, h, L)
+    ref = tau_eff * np.sqrt(np.pi * FRICTIONAL["a"])
+    for s in model.sifs(st):
+        tip = "start" if s["end"] == 0 else "end"
+        yield _row("closed", f"|K_I|/|K_II|, {tip} tip", abs(s["KI"]) / abs(s["KII"]), 0.0, 0.01, t0, absolute=True)
+        yield _row("closed", f"|K_II| (Pa·m^½), {tip} tip", abs(s["KII"]), ref, 0.03, t0)
+
+
 def stick(h: float = 0.2, L: float = 100.0) -> Iterator[dict]:
     """φ_f = 55° (tan φ_f σ_n > τ): the crack sticks; its slip is < 1e-3 of the sliding
     case's (``_frictional_crack``)."""
@@ -369,7 +395,7 @@ def stick(h: float = 0.2, L: float = 100.0) -> Iterator[dict]:
 PROBLEMS: dict[str, Callable[..., Iterator[dict]]] = {
     "griffith": griffith, "edge": edge, "inclined": inclined, "sneddon": sneddon,
     "kirsch": kirsch, "inglis": inglis, "kink": kink, "kgd-k": kgd_k, "kgd-m": kgd_m, "volume": volume,
-    "friction": friction, "stick": stick,
+    "friction": friction, "stick": stick, "closed": closed,
 }
 NAMES = list(PROBLEMS)
 
@@ -382,7 +408,8 @@ def run(names=None) -> Iterator[dict]:
         yield from PROBLEMS[name]()
 
 
-STUDIES = {"griffith": (griffith, (0.2, 0.1, 0.05)), "sneddon": (sneddon, (0.16, 0.08, 0.04))}
+STUDIES = {"griffith": (griffith, (0.2, 0.1, 0.05)), "sneddon": (sneddon, (0.16, 0.08, 0.04)),
+           "closed": (closed, (0.4, 0.2, 0.1))}
 
 
 def study(name: str) -> Iterator[dict]:

@@ -326,15 +326,20 @@ def test_domain_bounds_match_the_generated_meshes():
             gmsh.finalize()
 
 
-def test_nf_cracks_are_refused_by_the_driver_with_the_field():
-    """Natural fractures validate in a case file but do not run from one yet: the driver
-    names the field instead of running them as traction-free cracks."""
+def test_nf_cracks_run_with_their_contact_law():
+    """Natural fractures from a case file: the driver gives the model each NF's contact
+    law (kN, kT, phi_f_deg, cf) and the HF faces theirs ([hf_contact]); NF tips do not
+    grow (state "natural") and stop the HF tips that reach them."""
     from dolfrac import driver
 
     case = load_case(ROOT / "demos" / "griffith.toml")
-    nf = case.crack[0].model_copy(update={"kind": "NF"})
-    with pytest.raises(driver.RunError, match=r"crack\[0\]\.kind = 'NF'"):
-        driver.build(case.model_copy(update={"crack": (nf,)}))
+    nf = case.crack[0].model_copy(update={"kind": "NF", "phi_f_deg": 18.0, "cf": 1e5, "kN": 1e13, "kT": 2e13})
+    setup = driver.build(case.model_copy(update={"crack": (nf,)}))
+    law = setup.model.contact.nf[0]
+    assert (law.kN, law.kT, law.phi_f, law.c_f) == (1e13, 2e13, pytest.approx(np.pi / 10), 1e5)
+    assert setup.model.contact.hf.phi_f == pytest.approx(np.radians(30.0))
+    assert setup.geometry.cracks[0].state == ["natural", "natural"]
+    assert list(setup.obstacles.natural) == [0]
 
 
 # ------------------------------------------------------- hostile inputs (one clear error)

@@ -104,7 +104,8 @@ class LoadControlled:
     needed; with c_f = 0 the law is positively homogeneous, so the load factor λ scales
     the contact solution exactly; with cohesion λ is that of the case loads). HF faces
     get their contact law only when the solve without it interpenetrates them
-    (``interpenetrated``): an open crack is solved as before, in one linear solve."""
+    (``interpenetrated``): an open crack is solved as before, in one linear solve
+    (``solve_state``)."""
 
     kind = "propagation"
 
@@ -113,7 +114,7 @@ class LoadControlled:
         self.timings: dict[str, float] = {}
         self.newton = 0  # Newton iterations of the contact solves, over the run
 
-    def _solve(self, geo) -> State:
+    def solve_state(self, geo) -> State:
         """The elastic state of ``geo`` with the contact laws its faces need."""
         laws = self.model.contact
         hf = [k for k, c in enumerate(geo.cracks) if c.kind == "HF"]
@@ -126,7 +127,7 @@ class LoadControlled:
         return state
 
     def solve(self, geo, step: int) -> Solved:
-        state = self._solve(geo)
+        state = self.solve_state(geo)
         t0 = time.perf_counter()
         sifs = self.model.sifs(state)
         state.timings["SIF"] = time.perf_counter() - t0

@@ -125,19 +125,23 @@ class FaceContact:
         n = ufl.FacetNormal(es.cmesh)("+")
         return contact_law(fields.jump(es, w), n, kn, kt, coulomb(tan_phi, cf)), n
 
-    def tractions(self, es, w) -> list[tuple]:
-        """[(t⁺, (tag,))]: the contact traction on the '+' faces of each crack (UFL, Pa)
-        and its face tag, for the face term of the interaction integral."""
+    def _tractions_plus(self, es, w) -> list[tuple]:
+        """[(t⁺, (tag,))]: the contact traction on the '+' faces of each crack (UFL, Pa)."""
         out = []
         for k in self.params:
             (sigma_n, tau), n = self._law(es, w, k)
             out.append((face_traction(sigma_n, tau, n), (kinds.face_tag(k),)))
         return out
 
+    def tractions(self, es, w) -> list[tuple]:
+        """[(t, (tag,))]: the contact traction t(side) on the faces of each crack (UFL,
+        Pa; t⁺ on '+', −t⁺ on '−') and its face tag, for the interaction integral."""
+        return [(lambda sd, t=t: t if sd == "+" else -t, tags) for t, tags in self._tractions_plus(es, w)]
+
     def __call__(self, es, w, z, dS):
         """The residual −∫ t⁺·[[δu]] dΓ over the faces of every crack (test z)."""
         jz = fields.jump(es, z)
-        terms = [-ufl.dot(t, jz) * dS(tags) for t, tags in self.tractions(es, w)]
+        terms = [-ufl.dot(t, jz) * dS(tags) for t, tags in self._tractions_plus(es, w)]
         return sum(terms[1:], terms[0])
 
 

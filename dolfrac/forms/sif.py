@@ -108,8 +108,8 @@ class SIFEvaluator:
                  tractions: list[tuple] = ()):
         """The loaded crack faces: with a fluid, the pressure field on every HF
         (``fields.pressure``); else ``pressures``, crack index → pressure (Pa); and
-        ``tractions``, [(t⁺, tags)]: a traction (UFL vector on the '+' side, Pa; −t⁺ on
-        the '−' side) on the faces of ``tags``, e.g. the contact tractions of
+        ``tractions``, [(t, tags)]: the traction t(side) (UFL vector, Pa, on the face of
+        side '+' or '−') on the faces of ``tags``, e.g. the contact tractions of
         ``forms.contact.FaceContact.tractions``."""
         self.es, self.mat = es, mat
         bg = es.bg
@@ -124,15 +124,15 @@ class SIFEvaluator:
         n = ufl.FacetNormal(es.cmesh)
         S = self.side
         if es.with_pressure:
-            loaded = [(-fields.pressure(es, w)("+") * n("+"), es.hf_tags)] if es.hf_tags else []
+            loaded = [(fields.pressure(es, w), es.hf_tags)] if es.hf_tags else []
         else:
-            loaded = [(-fem.Constant(es.cmesh, float(p)) * n("+"), (kinds.face_tag(k),))
-                      for k, p in (pressures or {}).items()]
+            loaded = [(fem.Constant(es.cmesh, float(p)), (kinds.face_tag(k),)) for k, p in (pressures or {}).items()]
+        loaded = [(lambda sd, p=p: -p(sd) * n(sd), tags) for p, tags in loaded] + list(tractions)
         I_cut = J_cut = 0
-        for t_plus, tags in loaded + list(tractions):  # the face term: t = −p ν, contact, on the faces inside the disk
+        for traction, tags in loaded:  # the face term: t = −p ν, contact, on the loaded faces inside the disk
             fcut = jcut = 0
             for sd in ("+", "-"):
-                t = t_plus if sd == "+" else -t_plus
+                t = traction(sd)
                 fcut += ufl.dot(t, face_aux_derivative(xc, self.cc, mat, S(sd))) * weight(xc, self.cc)(sd)
                 gu = ufl.grad(fields.facet_displacement(es, w, None))(sd)
                 jcut += ufl.dot(t, gu * self.cc.e) * weight(xc, self.cc)(sd)
