@@ -39,6 +39,7 @@ from dolfrac.models.elastic import ElasticModel, State, cut_stresses, std_stress
 from dolfrac.xfem import cut, evaluate
 
 STRESS_NAMES = ("sxx", "syy", "sxy", "vm")
+CUT_CELL_NAMES = STRESS_NAMES + ("contact",)  # the DG0 fields of ``write_cut``
 HAS_ADIOS2 = common.has_adios2
 
 
