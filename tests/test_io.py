@@ -76,7 +76,7 @@ def test_field_writer_series(griffith, out):
         md0 = (out / "cut_0002.bp" / "md.0").read_bytes().decode("latin-1")
         vtk = ET.fromstring(md0[md0.index("<?xml"):md0.index("</VTKFile>") + len("</VTKFile>")])
         assert "u" in [d.get("Name") for d in vtk.find(".//PointData")]
-        assert [d.get("Name") for d in vtk.find(".//CellData")] == list(io.STRESS_NAMES)
+        assert [d.get("Name") for d in vtk.find(".//CellData")] == list(io.CUT_CELL_NAMES)
 
 
 def test_background_values(griffith):
