@@ -145,50 +145,49 @@ class FaceContact:
         return sum(terms[1:], terms[0])
 
 
+def _facet_frames(es, k: int):
+    """The owned facets f of crack k on the cut mesh, their midpoints (n, 2) and lengths
+    (m), their two cells (n, 2), the one on the crack's left first, and the unit normal
+    (n, 2) towards that cell."""
+    cm = es.cmesh
+    cm.topology.create_connectivity(1, 2)
+    f2c = cm.topology.connectivity(1, 2)
+    X = cm.geometry.x[:, :2]
+    f = es.imesh.crack_facets.get(k, np.empty(0, np.int32)).astype(np.int32)
+    gv = dmesh.entities_to_geometry(cm, 1, f) if len(f) else np.empty((0, 2), int)
+    a, b = X[gv[:, 0]], X[gv[:, 1]]
+    xm, length = 0.5 * (a + b), np.linalg.norm(b - a, axis=1)
+    cells = np.stack([f2c.array[f2c.offsets[f]], f2c.array[f2c.offsets[f] + 1]], axis=1) if len(f) \
+        else np.empty((0, 2), np.int32)
+    cent = X[cm.geometry.dofmaps[0][cells]].mean(axis=2) if len(f) else np.empty((0, 2, 2))
+    left0 = es.geo.cracks[k].signed_distance(cent[:, 0]) > 0 if len(f) else np.empty(0, bool)
+    cells = np.where(left0[:, None], cells, cells[:, ::-1])
+    cent = np.where(left0[:, None, None], cent, cent[:, ::-1])
+    n = np.stack([-(b - a)[:, 1], (b - a)[:, 0]], axis=1) / np.maximum(length, 1e-300)[:, None]
+    n *= np.sign(np.einsum("ij,ij->i", cent[:, 0] - xm, n))[:, None]
+    return f, xm, length, cells, n
+
+
 def face_states(es, w: fem.Function, params: dict[int, ContactParameters]) -> dict[str, np.ndarray]:
     """The contact state at the midpoint of every owned facet of the cracks in
     ``params``, oriented by each crack (n its left normal, m = (n₂, −n₁) its direction
     of increasing arc length): jump [[u]] = u(left) − u(right), gap g_N = [[u]]·n and
     slip g_T = [[u]]·m (m), σ_N, the shear traction τ in the sense of g_T and τ_c (Pa),
-    and the state (``STATES``). Keys: "crack",
-    "facet", "x" (n, 2), "s" (arc length, m), "length" (m), "g_N", "g_T", "sigma_N",
-    "tau", "tau_c", "state" (index into ``STATES``), "cells" (n, 2) (the cut cells on
-    either side)."""
-    cm = es.cmesh
-    cm.topology.create_connectivity(1, 2)
-    f2c = cm.topology.connectivity(1, 2)
-    X = cm.geometry.x[:, :2]
-    cols = {k: [] for k in ("crack", "facet", "x", "s", "length", "g_N", "g_T", "sigma_N", "tau", "tau_c",
-                            "state", "cells")}
+    and the state (index into ``STATES``: open where σ_N = 0, else stick where
+    |k_T g_T| ≤ τ_c, else slip). Keys: "crack", "facet", "x" (n, 2), "s" (arc length,
+    m), "length" (m), "g_N", "g_T", "sigma_N", "tau", "tau_c", "state", "cells" (n, 2)
+    (the cut cells on either side)."""
+    cols: dict[str, list] = {}
     for k, p in params.items():
-        f = es.imesh.crack_facets.get(k, np.empty(0, np.int32))
-        crack = es.geo.cracks[k]
-        if len(f):
-            gv = dmesh.entities_to_geometry(cm, 1, f.astype(np.int32))
-            a, b = X[gv[:, 0]], X[gv[:, 1]]
-            xm = 0.5 * (a + b)
-            cells = np.stack([f2c.array[f2c.offsets[f]], f2c.array[f2c.offsets[f] + 1]], axis=1)
-            cent = X[cm.geometry.dofmaps[0][cells[:, 0]]].mean(axis=1)
-            left0 = crack.signed_distance(cent) > 0  # is cells[:, 0] on the left of the crack?
-            cells = np.where(left0[:, None], cells, cells[:, ::-1])
-            n = np.stack([-(b - a)[:, 1], (b - a)[:, 0]], axis=1) / np.linalg.norm(b - a, axis=1)[:, None]
-            off = X[cm.geometry.dofmaps[0][cells[:, 0]]].mean(axis=1) - xm
-            n *= np.sign(np.einsum("ij,ij->i", off, n))[:, None]  # the facet normal towards the left cell
-            jump = evaluate.facet_trace(es, w, cells[:, 0], xm) - evaluate.facet_trace(es, w, cells[:, 1], xm)
-            g_n, g_t = np.einsum("ij,ij->i", jump, n), jump[:, 0] * n[:, 1] - jump[:, 1] * n[:, 0]
-        else:
-            xm, cells, g_n, g_t = np.empty((0, 2)), np.empty((0, 2), int), np.empty(0), np.empty(0)
-            a = b = xm
+        f, xm, length, cells, n = _facet_frames(es, k)
+        jump = evaluate.facet_trace(es, w, cells[:, 0], xm) - evaluate.facet_trace(es, w, cells[:, 1], xm)
+        g_n, g_t = np.einsum("ij,ij->i", jump, n), jump[:, 0] * n[:, 1] - jump[:, 1] * n[:, 0]
         sigma_n = p.kN * np.maximum(-g_n, 0.0)
         tau, tau_c = p.tau(sigma_n, g_t)
         state = np.where(sigma_n <= 0, 0, np.where(np.abs(p.kT * g_t) <= tau_c, 1, 2))
-        for key, v in (("crack", np.full(len(f), k)), ("facet", f), ("x", xm), ("s", crack.arc_length(xm)
-                       if len(f) else np.empty(0)), ("length", np.linalg.norm(b - a, axis=1)), ("g_N", g_n),
-                       ("g_T", g_t), ("sigma_N", sigma_n), ("tau", tau), ("tau_c", tau_c), ("state", state),
-                       ("cells", cells)):
-            cols[key].append(v)
-    out = {k: np.concatenate(v) if v else np.empty(0) for k, v in cols.items()}
-    for key, shape in (("x", (0, 2)), ("cells", (0, 2))):
-        if not len(out[key]):
-            out[key] = np.empty(shape)
-    return out
+        s = es.geo.cracks[k].arc_length(xm) if len(f) else np.empty(0)
+        for key, v in (("crack", np.full(len(f), k)), ("facet", f), ("x", xm), ("s", s), ("length", length),
+                       ("g_N", g_n), ("g_T", g_t), ("sigma_N", sigma_n), ("tau", tau), ("tau_c", tau_c),
+                       ("state", state), ("cells", cells)):
+            cols.setdefault(key, []).append(v)
+    return {k: np.concatenate(v) for k, v in cols.items()}
