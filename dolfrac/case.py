@@ -665,7 +665,7 @@ class HFContact(_Section):
     """``[hf_contact]``: contact of closed hydraulic-fracture faces (Eqs. (10), (11),
     ``forms.contact``): friction angle (degrees), cohesion c_f (Pa), penalties k_N, k_T
     (Pa/m). Defaults: φ_f = 30°, c_f = 0 (a fresh fracture has no cohesion),
-    k_N = 100 E'/h_min (the normal penalty of the fluid-driven model), k_T = k_N."""
+    k_N = 100 E'/h_min (the normal penalty of the fluid-driven model), k_T = k_N/100."""
 
     UNIT_KEYS = {"cf_MPa": ("cf", "1e6", "MPa", "Pa"),
                  "kN_GPa_per_m": ("kN", "1e9", "GPa/m", "Pa/m"),

@@ -157,3 +157,30 @@ def test_closed_hf_faces_carry_contact_and_friction(tmp_path):
     for a, b in zip(K[0.0], K[20.0]):
         assert abs(a["KII"]) == pytest.approx(3e6 * np.sqrt(np.pi), rel=0.03)
         assert abs(b["KII"]) / abs(a["KII"]) < 0.2
+
+
+def test_quasi_static_tip_is_arrested_at_a_natural_fracture(tmp_path):
+    """An edge HF grows under tension towards an NF across its path: the step whose
+    segment would reach the NF leaves the tip where it is, "arrested", and the run
+    stops saying why; every step wrote its contact CSV (the NF is open: no traction)."""
+    from dolfrac import driver, io
+
+    case = {"case": {"name": "arrest", "kind": "propagation"},
+            "mesh": {"generator": "plate", "params": {"width": 4.0, "height": 4.0, "h": 0.2,
+                                                      "refine": [{"box": [-2.0, -0.6, 0.4, 0.6], "h": 0.05,
+                                                                  "width": 0.5}]}},
+            "material": {"E": 20e9, "nu": 0.2},
+            "traction": [{"boundary": "top", "value": [0.0, 1e6]}],
+            "bc": [{"boundary": "bottom", "type": "roller_y"}, {"type": "point_fixed", "point": [0.0, -2.0]}],
+            "crack": [{"points": [[-2.0, 0.0], [-0.55, 0.0]]},
+                      {"kind": "NF", "points": [[0.0, -0.5], [0.0, 0.5]], "phi_f_deg": 30.0, "kN": 1e13, "kT": 1e13}],
+            "propagation": {"increment": 0.2, "max_steps": 6}, "output": {"xdmf": False, "figure": False}}
+    summary = driver.run_case(parse_case(case), tmp_path, progress=False)
+    assert summary["stop_reason"].startswith("no active tip: 1 arrested (an arrested tip reached a natural fracture")
+    tip = [t for t in summary["tips"] if t["crack"] == 0][0]
+    assert tip["state"] == "arrested" and -0.2 < tip["position"][0] < 0.0
+    rows = io.read_table(tmp_path / "tips.csv")
+    assert [r["state"] for r in rows if r["crack"] == 0][-1] == "arrested"
+    last = int(rows[-1]["step"])
+    assert all((tmp_path / "steps" / f"contact_{k:04d}.csv").exists() for k in range(last + 1))
+    assert {r["state"] for r in io.read_table(tmp_path / "steps" / f"contact_{last:04d}.csv")} == {"open"}

@@ -10,7 +10,7 @@ import numpy as np
 from mpi4py import MPI
 
 from dolfrac import meshing, xfem
-from dolfrac.forms.contact import ContactLaws, ContactParameters
+from dolfrac.forms.contact import HF_TANGENTIAL_FRACTION, ContactLaws, ContactParameters
 from dolfrac.forms.elasticity import Loads, Material
 from dolfrac.models.elastic import Constraint, ElasticModel
 from dolfrac.propagation import advance as adv
@@ -106,10 +106,12 @@ def nf_contact(case) -> dict[int, ContactParameters]:
 
 def hf_contact(case, model: ElasticModel) -> ContactParameters:
     """The contact law of closed HF faces (``[hf_contact]``): k_N default 100 E'/h_min
-    (Pa/m, the normal penalty of the fluid-driven model), k_T default k_N."""
+    (Pa/m, the normal penalty of the fluid-driven model), k_T default k_N/100
+    (``contact.HF_TANGENTIAL_FRACTION``)."""
     c = case.hf_contact
     kN = c.kN if c.kN is not None else HF_PENALTY_FACTOR * model.material.E_prime / model.bg.hmin
-    return ContactParameters(kN, c.kT if c.kT is not None else kN, np.radians(c.phi_f_deg), c.cf)
+    kT = c.kT if c.kT is not None else HF_TANGENTIAL_FRACTION * kN
+    return ContactParameters(kN, kT, np.radians(c.phi_f_deg), c.cf)
 
 
 def hydraulic_model(case, setup: Setup):

@@ -37,6 +37,10 @@ from dolfrac.forms.elasticity import opening
 from dolfrac.xfem import evaluate, fields, kinds
 
 HF_FRICTION_ANGLE = np.radians(30.0)  # default φ_f of closed HF faces (the case's [hf_contact] phi_f_deg)
+# default k_T/k_N of closed HF faces: with k_T = k_N (100 E'/h_min) plain Newton cycles between
+# stick and slip on the shut faces behind a kinked tip (demos/base_case_nf.toml, step 1: 12 of
+# 12 solves failed); k_T = k_N/286 converged (156 iterations in 18 Δt trials)
+HF_TANGENTIAL_FRACTION = 0.01
 STATES = ("open", "stick", "slip")  # contact states; codes 1, 2, 3 in the ParaView field (0: no contact face)
 
 

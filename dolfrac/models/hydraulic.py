@@ -39,7 +39,7 @@ from petsc4py import PETSc
 from dolfrac import analytic
 from dolfrac import solver as slv
 from dolfrac.forms import elasticity as el
-from dolfrac.forms.contact import HF_FRICTION_ANGLE, ContactParameters, FaceContact, coulomb
+from dolfrac.forms.contact import HF_FRICTION_ANGLE, HF_TANGENTIAL_FRACTION, ContactParameters, FaceContact, coulomb
 from dolfrac.forms.lubrication import cubic_law, fluid_terms
 from dolfrac.models.elastic import ElasticModel, State
 from dolfrac.models.injection import Injection
@@ -167,7 +167,7 @@ class HydraulicModel:
 
     ``penalty`` k_N (Pa/m) of the face contact (default 100 E'/h_min);
     ``hf_contact``: the Coulomb friction of closed HF faces (its k_T, φ_f, c_f; k_N is
-    ``penalty``; default k_T = k_N, φ_f = 30°, c_f = 0); ``nf_contact``: crack index →
+    ``penalty``; default k_T = k_N/100, φ_f = 30°, c_f = 0); ``nf_contact``: crack index →
     the contact law of each natural fracture (it carries no fluid);
     ``residual_aperture`` w_r (m) of closed walls in the flow law
     (``lubrication.hydraulic_aperture``); ``stabilization`` β of the pressure
@@ -195,7 +195,7 @@ class HydraulicModel:
         self.stabilization = float(stabilization)
         mat = elastic.material
         self.penalty = penalty if penalty is not None else 100.0 * mat.E_prime / elastic.bg.hmin
-        hf = hf_contact or ContactParameters(self.penalty, self.penalty, HF_FRICTION_ANGLE)
+        hf = hf_contact or ContactParameters(self.penalty, HF_TANGENTIAL_FRACTION * self.penalty, HF_FRICTION_ANGLE)
         self.hf_contact = ContactParameters(self.penalty, hf.kT, hf.phi_f, hf.c_f)
         self.nf_contact = dict(nf_contact or {})
         for k in self.nf_contact:
