@@ -55,7 +55,7 @@ class State:
     contact: FaceContact | None = None  # the contact law on crack faces the state was solved with
 
     def face_tractions(self) -> list[tuple]:
-        """[(t⁺, tags)] of the contact on crack faces (``FaceContact.tractions``), for
+        """[(t(side), tags)] of the contact on crack faces (``FaceContact.tractions``), for
         the face term of the interaction integral; [] without contact."""
         return self.contact.tractions(self.es, self.w) if self.contact is not None else []
 
