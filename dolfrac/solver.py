@@ -140,6 +140,7 @@ class EnrichedProblem:
     may change its values between solves) added to F. ``column_loads``: loads
     proportional to single unknowns. ``constraints``: held unknowns (the void dofs of
     the space are added, held at 0). ``linear``: one linear solve (``ksponly``).
+    ``jit_options``: of the cut-mesh forms (default: the space's ``jit_options``).
     """
 
     def __init__(self, es, F_bg, F_cut, u_bg: fem.Function, w: fem.Function, *, petsc_options_prefix: str,
@@ -155,10 +156,10 @@ class EnrichedProblem:
                         "linear solve": 0.0}
         self.counters = Counters()
         t0 = time.perf_counter()
-        jit = jit_options or {}
+        jit = es.jit_options if jit_options is None else jit_options  # the cut-mesh forms'
         F_all = F_cut if F_faces is None else F_cut + F_faces
-        self.F = [fem.form(F_bg, jit_options=jit), fem.form(F_all, jit_options=jit)]
-        J = [[fem.form(ufl.derivative(F_bg, u_bg), jit_options=jit), None],
+        self.F = [fem.form(F_bg), fem.form(F_all, jit_options=jit)]
+        J = [[fem.form(ufl.derivative(F_bg, u_bg)), None],
              [None, fem.form(ufl.derivative(F_cut, w), jit_options=jit)]]
         P = es.P
         self.P = P

@@ -146,7 +146,7 @@ class SIFEvaluator:
             sc = sigma_cut(ufl.sym(gc))
             I_cut += domain_integrand(gc, sc, xc, self.cc, mat) * dx(tag, degree=deg)
             J_cut += j_integrand(gc, sc, xc, self.cc) * dx(tag, degree=deg)
-        self.I_cut, self.J_cut = fem.form(I_cut), fem.form(J_cut)
+        self.I_cut, self.J_cut = fem.form(I_cut, jit_options=es.jit_options), fem.form(J_cut, jit_options=es.jit_options)
         self._bg_forms: dict = {}
 
     def _bg(self, name, cells):

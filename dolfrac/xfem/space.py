@@ -36,6 +36,8 @@ from dolfrac.xfem.geometry import Geometry
 from dolfrac.xfem.kinds import CUT_PLAIN, CUT_TIP, REGISTRY, NodeContext, face_tag
 from dolfrac.xfem.layout import BlockLayout, node_forward
 
+O2_MAX_FIELDS = 6  # one crack: u_std, Heaviside, four branch functions (``jit_options``)
+
 
 def _color(conflict: np.ndarray) -> np.ndarray:
     """Greedy colouring of instances (conflict: symmetric boolean matrix)."""
@@ -230,6 +232,14 @@ class EnrichedSpace:
     def parent(self) -> np.ndarray:
         """The local background cell of each sub-cell of the cut mesh."""
         return self.imesh.parent
+
+    @property
+    def jit_options(self) -> dict:
+        """FFCx/CFFI options for the forms on this space: the kernels of the cut mesh
+        grow with the square of the number of fields, and beyond ``O2_MAX_FIELDS`` gcc -O2
+        takes minutes per form (tens of seconds at -O0, for kernels ~5× slower): such
+        spaces (several cracks whose enrichments touch) compile at -O0."""
+        return {"cffi_extra_compile_args": ["-O0", "-g0"]} if self.n_fields > O2_MAX_FIELDS else {}
 
     @property
     def hf_tags(self) -> tuple[int, ...]:
