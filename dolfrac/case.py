@@ -64,6 +64,8 @@ __all__ = [
     "Crack",
     "Fluid",
     "Injection",
+    "Proppant",
+    "Stage",
     "InSitu",
     "Material",
     "Mesh",
@@ -90,7 +92,7 @@ MAX_ISSUES_SHOWN = 50  # lines of a CaseError message (all are kept in ``issues`
 # What a restart state (driver.save_geometry) must hold; extra keys are allowed.
 STATE_KEYS = ("step", "kind", "cracks", "penetrated", "strategy", "kinks", "kink_corrections")
 STATE_CRACK_KEYS = ("points", "tip_start", "tip_end", "kind", "state")
-TIP_STATES = ("active", "none", "penetrated", "left-domain", "arrested", "natural")
+TIP_STATES = ("active", "none", "penetrated", "left-domain", "arrested", "natural", "propped")
 
 GeneratorName = Literal["plate", "plate_with_hole", "panel", "base_case", "two_stage",
                         "frictional_plate"]
@@ -713,6 +715,54 @@ class Fluid(_Section):
     injection_point: Point | None = None
 
 
+def _midpoint(points) -> tuple[float, float]:
+    """The point at half the arc length of a polyline."""
+    seg = [math.dist(a, b) for a, b in zip(points[:-1], points[1:])]
+    half, run = 0.5 * sum(seg), 0.0
+    for (a, b), L in zip(zip(points[:-1], points[1:]), seg):
+        if run + L >= half and L > 0:
+            t = (half - run) / L
+            return (a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))
+        run += L
+    return tuple(points[-1])
+
+
+class Proppant(_Section):
+    """``[proppant]``: the pack a stage leaves when it stops pumping (Section 4.2):
+    propped width w_p = w_o·c/η of the opening w_o at the end of pumping; the faces
+    resist closure below w_p with the penalty ``stiffness`` (Pa/m; default: the contact
+    penalty of HF faces)."""
+
+    concentration: Annotated[Num, Field(gt=0, lt=1)] = 0.3
+    packing: Annotated[Num, Field(gt=0, le=1)] = 0.74
+    stiffness: Positive | None = None
+
+
+class Stage(_Section):
+    """``[[stage]]``: the fracture ``crack`` (index of a ``[[crack]]``, an HF) pumped at
+    ``point`` (default: its midpoint) at ``rate`` for ``duration`` (s) or until ``volume``
+    (m²) is injected; stages are pumped one after the other, and each is propped
+    (``[proppant]``) and drained when its pumping ends."""
+
+    name: Annotated[StrictStr, AfterValidator(_check_name)] | None = None
+    crack: Annotated[StrictInt, Field(ge=0)]
+    point: Point | None = None
+    rate: Positive
+    duration: Positive | None = None
+    volume: Positive | None = None
+
+    @model_validator(mode="after")
+    def _check(self):
+        if (self.duration is None) == (self.volume is None):
+            raise _Issues([((), "give exactly one of `duration` and `volume`")])
+        return self
+
+    @property
+    def time(self) -> float:
+        """How long the stage pumps (s)."""
+        return self.duration if self.duration is not None else self.volume / self.rate
+
+
 class Injection(_Section):
     """``[[injection]]``: fluid pumped at ``point`` (on an HF crack) at a constant ``rate``
     or by a ``schedule`` of [t_start (s), rate (m²/s)] pairs (piecewise constant, t from 0,
@@ -1073,6 +1123,8 @@ class Case(_Section):
     cavity: tuple[Cavity, ...] = ()
     fluid: Fluid | None = None
     injection: tuple[Injection, ...] = ()
+    stage: tuple[Stage, ...] = ()
+    proppant: Proppant = Field(default_factory=Proppant)
     propagation: Propagation | None = None
     hf_contact: HFContact = Field(default_factory=HFContact)
     solver: Solver = Field(default_factory=Solver)
@@ -1101,10 +1153,27 @@ class Case(_Section):
         hole = self.wellbore()
         return hole[0] if hole is not None else (0.0, 0.0)
 
+    def stage_times(self) -> list[tuple[float, float]]:
+        """(start, end) (s) of each ``[[stage]]``, pumped one after the other."""
+        out, t = [], 0.0
+        for st in self.stage:
+            out.append((t, t + st.time))
+            t += st.time
+        return out
+
     def injections(self) -> list[tuple[str, str, tuple[float, float], tuple, tuple, float]]:
         """Every injection point as (field path, name, point, times, rates, end): the
+        ``[[stage]]`` tables (each pumping from the end of the previous one), the
         ``[[injection]]`` tables, or the ``[fluid]`` shorthand (``Q_inj`` at
         ``injection_point``, named "inj")."""
+        if self.stage:
+            out = []
+            for i, (st, (t0, t1)) in enumerate(zip(self.stage, self.stage_times())):
+                c = self.crack[st.crack].points if st.crack < len(self.crack) else ((0.0, 0.0), (0.0, 0.0))
+                point = st.point if st.point is not None else _midpoint(c)
+                times, rates = ((0.0,), (st.rate,)) if t0 == 0.0 else ((0.0, t0), (0.0, st.rate))
+                out.append((f"stage[{i}]", st.name or f"stage{i + 1}", point, times, rates, t1))
+            return out
         if self.injection:
             return [(f"injection[{i}]", inj.name or f"inj{i}", inj.point, *inj.times_rates(),
                      inj.end if inj.end is not None else math.inf) for i, inj in enumerate(self.injection)]
@@ -1127,12 +1196,26 @@ class Case(_Section):
                                        "(a [fluid] table with `mu` and `Q_inj`)"))
         if self.fluid is not None and self.fluid.Q_inj is not None and self.injection:
             issues.append((("fluid", "Q_inj"), "give [[injection]] tables or [fluid] Q_inj, not both"))
+        if self.stage:
+            if kind != "hydraulic":
+                issues.append((("stage",), "[[stage]] tables need kind = 'hydraulic'"))
+            if self.injection or (self.fluid is not None and self.fluid.Q_inj is not None):
+                issues.append((("stage",), "give [[stage]] tables, or [[injection]] / [fluid] Q_inj, not both"))
+            seen: dict[int, int] = {}
+            for i, st in enumerate(self.stage):
+                if st.crack >= len(self.crack) or self.crack[st.crack].kind != "HF":
+                    issues.append((("stage", i, "crack"), f"must be the index of an HF [[crack]] (0 to "
+                                                         f"{len(self.crack) - 1}; got {st.crack})"))
+                elif st.crack in seen:
+                    issues.append((("stage", i, "crack"), f"crack {st.crack} is already stage[{seen[st.crack]}]'s"))
+                seen.setdefault(st.crack, i)
         elif kind == "hydraulic" and self.fluid is not None and not self.injections():
             issues.append((("fluid", "Q_inj"), "required for kind = 'hydraulic' without [[injection]] tables"))
         names: dict[str, int] = {}
-        for i, (_, name, point, *_) in enumerate(self.injections() if self.injection else ()):
+        table = "stage" if self.stage else "injection"
+        for i, (_, name, point, *_) in enumerate(self.injections() if (self.injection or self.stage) else ()):
             if name in names:
-                issues.append((("injection", i, "name"), f"{name!r} is also injection[{names[name]}]'s name"))
+                issues.append(((table, i, "name"), f"{name!r} is also {table}[{names[name]}]'s name"))
             names.setdefault(name, i)
         if kind in ("propagation", "hydraulic") and not self.crack:
             issues.append((("crack",), f"kind = {kind!r} needs at least one [[crack]]"))
@@ -1337,9 +1420,12 @@ def _state_crack_issues(case: Case, k: int, crack) -> list:
     for key in ("tip_start", "tip_end"):
         if not isinstance(crack[key], bool):
             issues.append((loc + (key,), f"must be true or false (got {_show(crack[key])})"))
-    if crack["kind"] != case.crack[k].kind:
-        issues.append((loc + ("kind",), f"must be {case.crack[k].kind!r}, the kind of crack[{k}] "
-                                        f"of the case (got {_show(crack['kind'])})"))
+    staged = case.kind == "hydraulic" and any(st.crack == k for st in case.stage)
+    kinds = (case.crack[k].kind, "PF") if staged else (case.crack[k].kind,)  # a stage's fracture is propped
+    if crack["kind"] not in kinds:
+        issues.append((loc + ("kind",), f"must be {' or '.join(map(repr, kinds))}, the kind of crack[{k}] "
+                                        f"of the case{' (PF once its stage is propped)' if staged else ''} "
+                                        f"(got {_show(crack['kind'])})"))
     state = crack["state"]
     if not (isinstance(state, list) and len(state) == 2 and all(s in TIP_STATES for s in state)):
         issues.append((loc + ("state",), f"must be two of {', '.join(map(repr, TIP_STATES))} "

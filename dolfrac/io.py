@@ -147,7 +147,7 @@ def contact_code(state: State) -> np.ndarray:
     cm = state.es.cmesh
     code = np.zeros(cm.topology.index_map(2).size_local)
     if state.contact is not None:
-        fs = face_states(state.es, state.w, state.contact.params)
+        fs = face_states(state.es, state.w, state.contact)
         for j in (0, 1):
             c = fs["cells"][:, j].astype(int)
             own = c < len(code)
@@ -158,18 +158,19 @@ def contact_code(state: State) -> np.ndarray:
 def contact_rows(state: State) -> list[dict]:
     """The contact state of every crack facet with contact (``contact.face_states``),
     one row per facet, gathered on every rank: crack, x, y (m), s (arc length, m),
-    length (m), state (open / stick / slip), g_N, g_T (m), sigma_N, tau, tau_c (Pa)."""
+    length (m), state (open / stick / slip), g_N, g_T, w_0 (the touching gap: the
+    propped width of a propped fracture) (m), sigma_N, tau, tau_c (Pa)."""
     if state.contact is None:
         return []
-    fs = face_states(state.es, state.w, state.contact.params)
+    fs = face_states(state.es, state.w, state.contact)
     comm = state.es.comm
     cols = {k: np.concatenate(comm.allgather(fs[k])) for k in ("crack", "s", "length", "state", "g_N", "g_T",
-                                                                 "sigma_N", "tau", "tau_c")}
+                                                                 "w_0", "sigma_N", "tau", "tau_c")}
     x = np.concatenate(comm.allgather(fs["x"]))
     order = np.lexsort((cols["s"], cols["crack"]))
     return [{"crack": int(cols["crack"][i]), "x": x[i, 0], "y": x[i, 1], "s": cols["s"][i],
              "length": cols["length"][i], "state": STATES[int(cols["state"][i])],
-             **{k: cols[k][i] for k in ("g_N", "g_T", "sigma_N", "tau", "tau_c")}} for i in order]
+             **{k: cols[k][i] for k in ("g_N", "g_T", "w_0", "sigma_N", "tau", "tau_c")}} for i in order]
 
 
 def write_cut(path: Path, model: ElasticModel, state: State, t: float) -> Path:

@@ -139,6 +139,65 @@ def sneddon(h: float = 0.04) -> Iterator[dict]:
         yield _row("sneddon", f"K_I {side} tip", s["KI"], analytic.sneddon_KI(p, a), 0.015, t0)
 
 
+def propped(h: float = 0.04, S: float = 5e6) -> Iterator[dict]:
+    """The pack of a propped fracture (``forms.proppant``) on the Sneddon crack: the
+    opening w_o under p0 = 10 MPa gives w_p = w_o·c/η; under a far-field compression S
+    normal to the crack the faces close onto the pack. Discrete linearity makes the
+    same crack pressurised at P = S + (c/η)p0 under S the run with the same imposed
+    opening (its opening is (c/η)w_o exactly), and the pack stress uniform = P
+    (Sneddon). Checked: the aperture against w_p (L2, and at every Gauss point of the
+    crack facets), the mean pack stress over the central 80 % against P, and the rock stress
+    against that static run at the cell samples beyond 2h of the crack (largest
+    difference relative to (c/η)p0)."""
+    from dolfrac.forms.contact import ContactParameters, FaceContact
+    from dolfrac.forms.proppant import PackWidth, Proppant
+    from dolfrac.models.elastic import cell_stresses
+    from dolfrac.xfem import evaluate
+
+    t0 = time.perf_counter()
+    p0, a = 10e6, 1.0
+    pp = Proppant()
+    md = meshing.build("plate", width=30.0, height=30.0, h=0.3,
+                       refine=[{"segment": [[-1.5, 0.0], [1.5, 0.0]], "h": h, "width": 2.0}])
+    cons = [Constraint((0, 1), point=(-15.0, -15.0)), Constraint((1,), point=(15.0, -15.0))]
+    crack = Crack([[-a, 0.0], [a, 0.0]])
+    comm = md.mesh.comm
+    _, st = _solve(md, [crack], loads=Loads(pressures={0: p0}), constraints=cons)
+    x, wq, wts = (np.concatenate(comm.allgather(v)) for v in evaluate.crack_traces(st.es, st.w, 0))
+    pack = PackWidth.from_traces(crack.arc_length(x), pp.width(wq), evaluate.trace_points())
+    insitu = Loads(insitu=-np.diag([0.0, S]), insitu_boundaries=(LEFT, RIGHT, BOTTOM, TOP))
+    model = ElasticModel(md, Material(E, NU), insitu, cons)
+    kp = 100.0 * model.material.E_prime / model.bg.hmin
+    closed = model.solve(xfem.Geometry([crack]), FaceContact({0: ContactParameters(kp, kp / 100, np.radians(30.0))},
+                                                             offsets={0: pack}))
+    P = S + pp.concentration / pp.packing * p0
+    imposed = ElasticModel(md, Material(E, NU), Loads(insitu=insitu.insitu, insitu_boundaries=insitu.insitu_boundaries,
+                                                      pressures={0: P}), cons)
+    ref = imposed.solve(xfem.Geometry([crack]))
+    xg, wg, wtg = (np.concatenate(comm.allgather(v)) for v in evaluate.crack_traces(closed.es, closed.w, 0))
+    sg = crack.arc_length(xg)
+    wp = pack.at(sg)
+    yield _rel("propped", "aperture vs w_p, L2 over the crack",
+               np.sqrt(((wg - wp) ** 2 * wtg).sum() / (wp**2 * wtg).sum()), 0.01, t0)
+    yield _rel("propped", "aperture vs w_p, largest over the crack", np.abs(wg / wp - 1).max(), 0.01, t0)
+    mid = np.abs(sg - a) < 0.8 * a
+    sigma_n = kp * np.maximum(wp - wg, 0.0)
+    yield _row("propped", "mean pack stress (central 80 %) (Pa)", (sigma_n * wtg)[mid].sum() / wtg[mid].sum(), P,
+               0.01, t0)
+    xs, sig, size = cell_stresses(model, closed)
+    xr, sig_r, _ = cell_stresses(imposed, ref)
+    away = np.abs(crack.signed_distance(xs)) > 2 * h
+    d = comm.allreduce(float(np.abs(sig - sig_r)[away].max()) if away.any() else 0.0, op=MPI.MAX)
+    yield _rel("propped", "rock stress vs the imposed-opening run, largest / ((c/η)p0)",
+               d / (P - S), 0.01, t0)
+
+
+def _rel(case, quantity, err, tol, t0):
+    """A row whose value is itself a relative error (passes when value ≤ tolerance)."""
+    return {"case": case, "quantity": quantity, "value": float(err), "tolerance": tol, "pass": bool(err <= tol),
+            "time_s": round(time.perf_counter() - t0, 3)}
+
+
 def kirsch(h: float = 0.01, L: float = 20.0, base: float = 0.4, lams=(0.2, 0.8, 0.9)) -> Iterator[dict]:
     """Level-set hole a = 0.5 m (mesh not conforming) in an L = 20 m square under σH (x),
     σh (y) compression; hoop stress at r = 1.05a against the r-dependent formula."""
@@ -395,7 +454,7 @@ def stick(h: float = 0.2, L: float = 100.0) -> Iterator[dict]:
 PROBLEMS: dict[str, Callable[..., Iterator[dict]]] = {
     "griffith": griffith, "edge": edge, "inclined": inclined, "sneddon": sneddon,
     "kirsch": kirsch, "inglis": inglis, "kink": kink, "kgd-k": kgd_k, "kgd-m": kgd_m, "volume": volume,
-    "friction": friction, "stick": stick, "closed": closed,
+    "friction": friction, "stick": stick, "closed": closed, "propped": propped,
 }
 NAMES = list(PROBLEMS)
 

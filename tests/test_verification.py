@@ -67,6 +67,7 @@ def test_quantities_cover_the_documented_table(verification_rows):
         "kink": ["pure mode II", "β=30°", "β=45°"],
         "kgd-k": ["l, worst step", "w(0), worst step", "p_net(0), worst step", "volume balance"],
         "kgd-m": ["l, worst step", "w(0), worst step", "p_net(0), worst step", "volume balance"],
+        "propped": ["aperture vs w_p, L2", "aperture vs w_p, largest", "mean pack stress", "rock stress"],
     }
     for name, needles in expected.items():
         if name not in verification.NAMES:

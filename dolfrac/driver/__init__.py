@@ -15,12 +15,13 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import numpy as np
 from mpi4py import MPI
 
 from dolfrac import metrics
 from dolfrac.driver import loop as lp
 from dolfrac.driver.setup import RunError, Setup, Timer, build, hydraulic_model
-from dolfrac.driver.strategies import FluidDriven, LoadControlled
+from dolfrac.driver.strategies import FluidDriven, LoadControlled, Stage
 from dolfrac.solver import SolveError
 
 __all__ = ["FluidDriven", "LoadControlled", "RunError", "Setup", "build", "run", "run_case"]
@@ -47,8 +48,14 @@ def strategy_for(case, setup: Setup):
                               "schedule": {"times": list(i.schedule.times), "rates": list(i.schedule.rates)}}
                              for i in hm.injections],
               "t_start": fs.t if fs else 0.0}
+    stages = tuple(Stage(name, inj.crack, t0, t1) for (_, name, *_), inj, (t0, t1)
+                   in zip(case.injections(), hm.injections, case.stage_times())) if case.stage else ()
+    if stages:
+        fields["stages"] = [{"name": st.name, "crack": st.crack, "t_start": st.t_start, "t_end": st.t_end}
+                            for st in stages]
     st = FluidDriven(hm, setup.increment, fs or hydraulic.initial_state(hm, setup.geometry),
-                     dt0=0.1 * fs.t if fs else 1.0, stop_past_cavities=case.propagation.stop_past_cavities)
+                     dt0=0.1 * fs.t if fs else 1.0, stop_past_cavities=case.propagation.stop_past_cavities,
+                     stages=stages)
     return st, fields
 
 
@@ -186,5 +193,5 @@ def _figures(setup: Setup, rec: lp.Recorder, out_dir: Path, case) -> None:
         rows = rec.step_rows
         names = [i.name for i in rec.strategy.hm.injections]
         plot.plot_series(out_dir / "pressure.png", [float(r["t"]) for r in rows],
-                         {f"p at {n} (MPa)": [float(r[f"p_{n}"]) / 1e6 for r in rows] for n in names},
+                         {f"p at {n} (MPa)": [float(r.get(f"p_{n}", np.nan)) / 1e6 for r in rows] for n in names},
                          "time (s)", "pressure (MPa)", title=f"{case.name}: injection pressure")

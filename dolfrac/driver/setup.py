@@ -124,6 +124,7 @@ def hf_contact(case, model: ElasticModel) -> ContactParameters:
 def hydraulic_model(case, setup: Setup):
     """The hydraulic model of a fluid-driven case: every HF crack, fed at the injection
     point (errors name the case field)."""
+    from dolfrac.forms.proppant import Proppant
     from dolfrac.models.hydraulic import Fluid, HydraulicModel, Km
     from dolfrac.models.injection import Injection, Schedule
     from dolfrac.propagation.asymptote import TipCondition
@@ -132,19 +133,24 @@ def hydraulic_model(case, setup: Setup):
     p, f = case.propagation, case.fluid
     geo = setup.geometry
     injections = []
-    for path, name, point, times, rates, end in case.injections():
+    for i, (path, name, point, times, rates, end) in enumerate(case.injections()):
         x = np.asarray(point, float)
         on = [k for k, c in enumerate(geo.cracks) if c.kind == "HF" and abs(c.signed_distance(x[None])[0]) < 1e-9]
+        if case.stage:  # a stage pumps its own crack
+            on = [k for k in on if k == case.stage[i].crack]
         where = "fluid.injection_point" if path == "fluid" else f"{path}.point"
         if not on:
             raise RunError(f"{where}: {x.tolist()} is not on an HF crack (give a point of a [[crack]] polyline)")
         injections.append(Injection(name, tuple(x), on[0], Schedule(tuple(times), tuple(rates), end)))
 
+    pp = case.proppant
+    proppant = Proppant(pp.concentration, pp.packing, pp.stiffness)
+
     def make(kind):
         c = setup.model.contact
         return HydraulicModel(setup.model, Fluid(f.mu, f.C_L), injections, geo, tip=TipCondition(kind, p.tip_distance),
                               control=p.control, search=SearchSettings(tol=p.dt_tol, accept=max(0.01, p.dt_tol)),
-                              penalty=c.hf.kN, hf_contact=c.hf, nf_contact=c.nf)
+                              penalty=c.hf.kN, hf_contact=c.hf, nf_contact=c.nf, proppant=proppant)
 
     hm = make("lefm")
     if p.tip_asymptote == "auto":

@@ -9,6 +9,9 @@ every kind of run.
 - ``FluidDriven``: the coupled elasticity–lubrication step of the hydraulic fractures
   at the Δt of the time control (``models.hydraulic``); tips advance by the control's
   rule; the fluid state (time, volumes, apertures, leak-off history) carries over.
+  Stages: the fracture of a stage whose pumping has ended is propped before the next
+  solve (``HydraulicModel.prop``); once every stage is propped, one last solve closes
+  the faces on their packs (``HydraulicModel.closure``) and the run ends.
 """
 
 from __future__ import annotations
@@ -75,7 +78,7 @@ def contact_summary(state: State) -> dict:
     (``forms.contact.face_states``). Collective."""
     from mpi4py import MPI
 
-    fs = face_states(state.es, state.w, state.contact.params)
+    fs = face_states(state.es, state.w, state.contact)
     comm = state.es.comm
     out = {}
     for k in state.contact.params:
@@ -181,16 +184,31 @@ class LoadControlled:
         pass
 
 
+@dataclass(frozen=True)
+class Stage:
+    """A stage of a staged run: its name, its fracture (crack index) and its pumping
+    interval [t_start, t_end] (s); the fracture is propped at t_end."""
+
+    name: str
+    crack: int
+    t_start: float
+    t_end: float
+
+
 class FluidDriven:
-    """Fluid-driven growth: ``models.hydraulic.HydraulicModel.step`` at each step."""
+    """Fluid-driven growth: ``models.hydraulic.HydraulicModel.step`` at each step;
+    ``stages``: the ``Stage``s of a staged run (none: nothing is propped)."""
 
     kind = "hydraulic"
 
-    def __init__(self, hm, increment: float, fs, dt0: float, stop_past_cavities: bool = False):
+    def __init__(self, hm, increment: float, fs, dt0: float, stop_past_cavities: bool = False,
+                 stages: tuple[Stage, ...] = ()):
         self.hm, self.increment, self.fs, self.dt_guess = hm, increment, fs, dt0
         self.dt_prev: float | None = None  # None: first step of the run or of an injection period
         self.previous = None  # (space, solution) of the last step: the next first guess
         self.stop_past_cavities = stop_past_cavities
+        self.stages = tuple(stages)
+        self.pending: list[int] = []  # stage fractures whose pumping has ended: propped before the next solve
         self.held = 0
         self.totals = {"solves": 0, "iterations": 0, "failures": 0}
         self.timings: dict[str, float] = {}
@@ -205,9 +223,15 @@ class FluidDriven:
         return timestep.Bounds.after(self.dt_prev, self.hm.search, t_left)
 
     def solve(self, geo, step: int) -> Solved:
-        es_tips = geo.tips()
-        active = _active(geo, es_tips)
-        rec = self.hm.step(geo, self.fs, self.dt_guess, active, self._bounds(), self.previous)
+        for k in self.pending:
+            self.hm.prop(geo, self.fs, k)
+        self.pending = []
+        self.hm.sync(geo, self.fs)
+        active = _active(geo, geo.tips())
+        if not self.hm.hf and self.hm.propped:
+            rec = self.hm.closure(geo)
+        else:
+            rec = self.hm.step(geo, self.fs, self.dt_guess, active, self._bounds(), self.previous)
         self.timings["dt search"] = self.timings.get("dt search", 0.0) + rec.search_time
         return Solved(step, rec.state, rec.sifs, rec.ratios, active, rec)
 
@@ -233,9 +257,13 @@ class FluidDriven:
         self.held = self.held + 1 if rec.outcome == "capped" else 0
         for k in self.totals:
             self.totals[k] += getattr(rec, k)
+        self.pending = [st.crack for st in self.stages if st.crack in self.hm.hf and t1 >= st.t_end * (1 - 1e-12)]
 
     def advances(self, s: Solved) -> np.ndarray:
-        return self.hm.advances(s.record, s.can_grow, self.increment)
+        """The tips' advances of the time control; none for a fracture about to be propped
+        (its pumping has ended)."""
+        out = self.hm.advances(s.record, s.can_grow, self.increment)
+        return np.where([t.crack in self.pending for t in s.es.tips], 0.0, out)
 
     def carry(self, s: Solved) -> None:
         if self.previous is not None:
@@ -248,19 +276,28 @@ class FluidDriven:
     def position(self) -> str:
         return f"t = {self.fs.t:.6g} s"
 
+    def _stage_at(self, t: float) -> str:
+        """The stage pumping at time t (s) ("" if none)."""
+        return next((st.name for st in self.stages if st.t_start <= t < st.t_end), "")
+
     def step_row(self, s: Solved) -> dict:
         rec, fs, hm = s.record, self.fs, self.hm
         nets = hm.balance(s.es, fs)
-        row = {"step": s.step, "t": fs.t, "dt": rec.dt, "dt_outcome": rec.outcome,
-               **hm.injection_rows(rec, fs),
-               "length": float(sum(s.es.geo.cracks[k].length for k in hm.hf)),
-               "injected": sum(n["injected"] for n in nets), "stored": sum(n["stored"] for n in nets),
-               "leaked": sum(n["leaked"] for n in nets),
-               "balance_error": max((abs(n["balance_error"]) for n in nets), default=0.0),
-               "tip_ratio": float(np.max(np.where(s.can_grow, s.ratios, -np.inf))) if s.can_grow.any() else 0.0,
-               "dt_trials": rec.solves, "newton": rec.iterations, "newton_failures": rec.failures}
-        if len(hm.hf) > 1:
-            for k in hm.hf:
+        fluid = sorted([*hm.hf, *hm.propped])  # the cracks that are or were fluid-filled
+        row = {"step": s.step, "t": fs.t, "dt": rec.dt, "dt_outcome": rec.outcome}
+        if self.stages:
+            row["stage"] = self._stage_at(fs.t - 0.5 * rec.dt) if rec.dt > 0 else rec.outcome
+        row.update(**hm.injection_rows(rec, fs),
+                   length=float(sum(s.es.geo.cracks[k].length for k in fluid)),
+                   injected=sum(n["injected"] for n in nets), stored=sum(n["stored"] for n in nets),
+                   leaked=sum(n["leaked"] for n in nets))
+        if self.stages:
+            row["drained"] = sum(n["drained"] for n in nets)
+        row.update(balance_error=max((abs(n["balance_error"]) for n in nets), default=0.0),
+                   tip_ratio=float(np.max(np.where(s.can_grow, s.ratios, -np.inf))) if s.can_grow.any() else 0.0,
+                   dt_trials=rec.solves, newton=rec.iterations, newton_failures=rec.failures)
+        if len(fluid) > 1:
+            for k in fluid:
                 row[f"stored_{k}"], row[f"leaked_{k}"] = fs.stored(k), fs.leaked.get(k, 0.0)
         row["dt_reason"] = rec.reason
         return row
@@ -269,6 +306,10 @@ class FluidDriven:
         return {"t": self.fs.t, "ratio": float(s.ratios[t])}
 
     def stop_reason(self, s: Solved, lengths: np.ndarray) -> str | None:
+        if s.record.outcome == "closure":
+            return f"all {len(self.stages)} stages pumped and propped (the faces closed on their packs)"
+        if self.stages and self.fs.t < self.stages[-1].t_end * (1 - 1e-12):
+            return None  # held tips wait for the next stage
         if self.stop_past_cavities:
             geo = s.es.geo
             on = [t for t, a in zip(s.es.tips, s.can_grow) if a]
@@ -281,15 +322,31 @@ class FluidDriven:
         return None
 
     def summary(self, s: Solved) -> dict:
-        return {"time_s": self.fs.t, "newton_iterations": self.totals["iterations"],
-                "dt_search_solves": self.totals["solves"], "newton_failures": self.totals["failures"],
-                "contact": contact_summary(s.state)}
+        out = {"time_s": self.fs.t, "newton_iterations": self.totals["iterations"],
+               "dt_search_solves": self.totals["solves"], "newton_failures": self.totals["failures"],
+               "contact": contact_summary(s.state)}
+        if self.stages:
+            out["stages"] = [self.stage_summary(st, s.es.geo) for st in self.stages]
+        return out
+
+    def stage_summary(self, st: Stage, geo) -> dict:
+        """A stage's outcome: its interval, injected, leaked and drained volumes (m²), its
+        fracture (length, m; polyline; tip states) and, once propped, its pack's volume
+        and largest width (m², m)."""
+        fs, c = self.fs, geo.cracks[st.crack]
+        inj = sum(fs.injected.get(i.name, 0.0) for i in self.hm.injections if i.crack == st.crack)
+        pack = fs.propped.get(st.crack)
+        return {"name": st.name, "crack": st.crack, "t_start": st.t_start, "t_end": st.t_end,
+                "injected": inj, "leaked": fs.leaked.get(st.crack, 0.0), "drained": fs.drained.get(st.crack),
+                "propped": pack is not None, "pack_volume": pack.volume() if pack else None,
+                "max_pack_width": float(pack.w.max()) if pack is not None and len(pack.w) else None,
+                "length": c.length, "tips": list(c.state), "points": c.points.tolist()}
 
     # -- restart --------------------------------------------------------------------
     def snapshot(self) -> tuple[dict, dict]:
         """(JSON data, arrays) of what the next step starts from."""
         data = {"fluid": self.fs.to_json(), "dt_prev": self.dt_prev, "dt_guess": self.dt_guess, "held": self.held,
-                "totals": self.totals}
+                "totals": self.totals, "pending": self.pending}
         arrays = {}
         if self.previous is not None:
             es, x = self.previous
@@ -303,6 +360,8 @@ class FluidDriven:
         self.fs = FluidState.from_json(data["fluid"])
         self.dt_prev, self.dt_guess, self.held = data["dt_prev"], data["dt_guess"], int(data["held"])
         self.totals = {k: int(v) for k, v in data["totals"].items()}
+        self.pending = [int(k) for k in data.get("pending", [])]
+        self.hm.sync(setup.geometry, self.fs)
         if "previous_geometry" in data:
             geo = _geometry_from_json(data["previous_geometry"], setup.geometry.cavities)
             es = self.hm.space(geo)

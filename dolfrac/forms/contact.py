@@ -17,10 +17,14 @@ t⁺ = −σ_N ν⁺ − τ m (ν⁺ = n('+') its outward normal; t⁻ = −t⁺
 is −∫ t⁺·[[δu]] dΓ = ∫ (−σ_N δg_N + τ δg_T) dΓ. To try another friction law, pass
 ``strength(sigma_N) -> τ_c`` instead of ``coulomb``.
 
+With an ``offset`` w_0 the faces touch at the gap w_0 instead of 0: σ_N = k_N max(w_0 − g_N, 0),
+the faces of a propped fracture closing onto its pack (``forms.proppant``).
+
 ``FaceContact`` puts the law on the faces of chosen cracks (natural fractures; closed
-hydraulic-fracture faces in load-controlled runs): its residual for the Newton solve,
-its face tractions for the interaction integral (``forms.sif``), and the contact state
-(open / stick / slip) per crack facet for the outputs (``face_states``).
+hydraulic-fracture faces; propped fractures, with their pack width as offset): its
+residual for the Newton solve, its face tractions for the interaction integral
+(``forms.sif``), and the contact state (open / stick / slip) per crack facet for the
+outputs (``face_states``).
 """
 
 from __future__ import annotations
@@ -59,11 +63,17 @@ def tangent(n_plus):
     return ufl.as_vector([n_plus[1], -n_plus[0]])
 
 
-def contact_law(jump_u, n_plus, kN, kT, strength: Callable):
+def penalty(gap, kN):
+    """σ_N = k_N·max(gap, 0) (Pa) for the closure gap = w_0 − g_N (m) past the touching gap w_0."""
+    return kN * ufl.max_value(gap, 0.0)
+
+
+def contact_law(jump_u, n_plus, kN, kT, strength: Callable, offset=0.0, normal: Callable = penalty):
     """(σ_N, τ) (Pa) of the penalty contact and Coulomb friction of the module
     docstring for the jump [[u]] across a facet with normal n('+'): compression σ_N ≥ 0
-    and the tangential traction τ along m, zero where the faces are apart."""
-    sigma_n = kN * ufl.max_value(-opening(jump_u, n_plus), 0.0)
+    (``normal(w_0 − g_N, k_N)``, w_0 = ``offset``, m) and the tangential traction τ
+    along m, zero where the faces are apart."""
+    sigma_n = normal(offset - opening(jump_u, n_plus), kN)
     trial = kT * slip(jump_u, n_plus)
     tau_c = strength(sigma_n)
     stuck_or_slipping = ufl.conditional(ufl.le(abs(trial), tau_c), trial, tau_c * ufl.sign(trial))
@@ -114,20 +124,31 @@ class ContactLaws:
 
 class FaceContact:
     """The contact law on the faces of the cracks k of ``params`` (crack index →
-    ``ContactParameters``; faces tagged ``kinds.face_tag(k)``). Callable as the
-    ``face_terms(es, w, z, dS)`` of ``ElasticModel.solve``. Its parameters become
-    ``fem.Constant``s on each cut mesh, so one compiled form serves every value."""
+    ``ContactParameters``; faces tagged ``kinds.face_tag(k)``), touching at the gap
+    ``offsets[k]`` (a ``proppant.PackWidth``: the propped width along crack k; none: 0).
+    Callable as the ``face_terms(es, w, z, dS)`` of ``ElasticModel.solve``. Its
+    parameters become ``fem.Constant``s on each cut mesh, so one compiled form serves
+    every value. ``normal``: the normal law of the offset cracks (``penalty``); the
+    outputs (``face_states``) evaluate the penalty."""
 
-    def __init__(self, params: dict[int, ContactParameters]):
+    def __init__(self, params: dict[int, ContactParameters], offsets: dict | None = None,
+                 normal: Callable = penalty):
         if not params:
             raise ValueError("FaceContact: needs the parameters of at least one crack")
         self.params = dict(sorted(params.items()))
+        self.offsets = dict(offsets or {})
+        if not set(self.offsets) <= set(self.params):
+            raise ValueError("FaceContact: an offset for a crack without contact parameters")
+        self.normal = normal
 
     def _law(self, es, w, k):
         p = self.params[k]
         kn, kt, tan_phi, cf = (fem.Constant(es.cmesh, float(v)) for v in (p.kN, p.kT, np.tan(p.phi_f), p.c_f))
         n = ufl.FacetNormal(es.cmesh)("+")
-        return contact_law(fields.jump(es, w), n, kn, kt, coulomb(tan_phi, cf)), n
+        if k not in self.offsets:
+            return contact_law(fields.jump(es, w), n, kn, kt, coulomb(tan_phi, cf)), n
+        w0 = self.offsets[k].field(es, k)("+")
+        return contact_law(fields.jump(es, w), n, kn, kt, coulomb(tan_phi, cf), w0, self.normal), n
 
     def _tractions_plus(self, es, w) -> list[tuple]:
         """[(t⁺, (tag,))]: the contact traction on the '+' faces of each crack (UFL, Pa)."""
@@ -172,26 +193,28 @@ def _facet_frames(es, k: int):
     return f, xm, length, cells, n
 
 
-def face_states(es, w: fem.Function, params: dict[int, ContactParameters]) -> dict[str, np.ndarray]:
-    """The contact state at the midpoint of every owned facet of the cracks in
-    ``params``, oriented by each crack (n its left normal, m = (n₂, −n₁) its direction
+def face_states(es, w: fem.Function, contact: FaceContact) -> dict[str, np.ndarray]:
+    """The contact state at the midpoint of every owned facet of the cracks of
+    ``contact``, oriented by each crack (n its left normal, m = (n₂, −n₁) its direction
     of increasing arc length): jump [[u]] = u(left) − u(right), gap g_N = [[u]]·n and
-    slip g_T = [[u]]·m (m), σ_N, the shear traction τ in the sense of g_T and τ_c (Pa),
-    and the state (index into ``STATES``: open where σ_N = 0, else stick where
-    |k_T g_T| ≤ τ_c, else slip). Keys: "crack", "facet", "x" (n, 2), "s" (arc length,
-    m), "length" (m), "g_N", "g_T", "sigma_N", "tau", "tau_c", "state", "cells" (n, 2)
-    (the cut cells on either side)."""
+    slip g_T = [[u]]·m (m), the touching gap w_0 (its offset, m), σ_N (the penalty),
+    the shear traction τ in the sense of g_T and τ_c (Pa), and the state (index into
+    ``STATES``: open where σ_N = 0, else stick where |k_T g_T| ≤ τ_c, else slip). Keys:
+    "crack", "facet", "x" (n, 2), "s" (arc length, m), "length" (m), "g_N", "g_T",
+    "w_0", "sigma_N", "tau", "tau_c", "state", "cells" (n, 2) (the cut cells on either
+    side)."""
     cols: dict[str, list] = {}
-    for k, p in params.items():
+    for k, p in contact.params.items():
         f, xm, length, cells, n = _facet_frames(es, k)
         jump = evaluate.facet_trace(es, w, cells[:, 0], xm) - evaluate.facet_trace(es, w, cells[:, 1], xm)
         g_n, g_t = np.einsum("ij,ij->i", jump, n), jump[:, 0] * n[:, 1] - jump[:, 1] * n[:, 0]
-        sigma_n = p.kN * np.maximum(-g_n, 0.0)
+        s = es.geo.cracks[k].arc_length(xm) if len(f) else np.empty(0)
+        w0 = contact.offsets[k].at(s) if k in contact.offsets else np.zeros(len(f))
+        sigma_n = p.kN * np.maximum(w0 - g_n, 0.0)
         tau, tau_c = p.tau(sigma_n, g_t)
         state = np.where(sigma_n <= 0, 0, np.where(np.abs(p.kT * g_t) <= tau_c, 1, 2))
-        s = es.geo.cracks[k].arc_length(xm) if len(f) else np.empty(0)
         for key, v in (("crack", np.full(len(f), k)), ("facet", f), ("x", xm), ("s", s), ("length", length),
-                       ("g_N", g_n), ("g_T", g_t), ("sigma_N", sigma_n), ("tau", tau), ("tau_c", tau_c),
-                       ("state", state), ("cells", cells)):
+                       ("g_N", g_n), ("g_T", g_t), ("w_0", w0), ("sigma_N", sigma_n), ("tau", tau),
+                       ("tau_c", tau_c), ("state", state), ("cells", cells)):
             cols.setdefault(key, []).append(v)
     return {k: np.concatenate(v) for k, v in cols.items()}

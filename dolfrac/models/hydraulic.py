@@ -23,6 +23,13 @@ hats sum to 1), so injected = stored + leaked to the solver tolerance, per conne
 fluid network. Arc lengths σ of crack k are measured from a material point of the
 crack (its injection point, or the midpoint of its initial polyline), so growth at
 either end leaves them unchanged.
+
+Stages (``prop``): when a stage's pumping ends, its fracture is propped: the pack width
+w_p = w_o·c/η of the opening w_o at the end of pumping is kept (``forms.proppant``), the
+crack becomes a propped fracture (kind "PF", its tips "propped": it no longer grows or
+carries fluid), its fluid drains (its stored volume is booked as drained), and from the
+next solve on its faces close onto the pack (contact with the offset w_p). A solve
+with no fluid-filled fracture left is the closure of the last stage (``closure``).
 """
 
 from __future__ import annotations
@@ -41,6 +48,7 @@ from dolfrac import solver as slv
 from dolfrac.forms import elasticity as el
 from dolfrac.forms.contact import HF_FRICTION_ANGLE, HF_TANGENTIAL_FRACTION, ContactParameters, FaceContact, coulomb
 from dolfrac.forms.lubrication import cubic_law, fluid_terms
+from dolfrac.forms.proppant import PackWidth, Proppant
 from dolfrac.models.elastic import ElasticModel, State
 from dolfrac.models.injection import Injection
 from dolfrac.propagation import advance as adv
@@ -96,14 +104,17 @@ Samples = tuple[np.ndarray, np.ndarray, np.ndarray]  # (σ_q, w_q·weight_q, wei
 class FluidState:
     """What carries over between steps: the time t (s), the volume injected at each
     injection point and leaked from each crack (m²), the aperture samples of each crack
-    (σ_q, w_q·weight_q, weight_q; Σ w_q·weight_q is its stored volume) and the front
-    history (t, σ_front) of each crack end (k, e)."""
+    (σ_q, w_q·weight_q, weight_q; Σ w_q·weight_q is its stored volume), the front
+    history (t, σ_front) of each crack end (k, e), and of each propped fracture its
+    pack width and the volume that drained from it when it was propped (m²)."""
 
     t: float = 0.0
     injected: dict[str, float] = field(default_factory=dict)
     leaked: dict[int, float] = field(default_factory=dict)
     samples: dict[int, Samples] = field(default_factory=dict)
     fronts: dict[tuple[int, int], list[tuple[float, float]]] = field(default_factory=dict)
+    propped: dict[int, PackWidth] = field(default_factory=dict)
+    drained: dict[int, float] = field(default_factory=dict)
 
     def stored(self, k: int) -> float:
         return float(self.samples[k][1].sum()) if k in self.samples else 0.0
@@ -124,14 +135,18 @@ class FluidState:
         """The state as JSON-able data (restart files)."""
         return {"t": self.t, "injected": self.injected, "leaked": {str(k): v for k, v in self.leaked.items()},
                 "samples": {str(k): [a.tolist() for a in s] for k, s in self.samples.items()},
-                "fronts": [[k, e, [list(h) for h in hist]] for (k, e), hist in self.fronts.items()]}
+                "fronts": [[k, e, [list(h) for h in hist]] for (k, e), hist in self.fronts.items()],
+                "propped": {str(k): p.to_json() for k, p in self.propped.items()},
+                "drained": {str(k): v for k, v in self.drained.items()}}
 
     @classmethod
     def from_json(cls, d: dict) -> FluidState:
         return cls(t=float(d["t"]), injected={k: float(v) for k, v in d["injected"].items()},
                    leaked={int(k): float(v) for k, v in d["leaked"].items()},
                    samples={int(k): tuple(np.asarray(a, float) for a in s) for k, s in d["samples"].items()},
-                   fronts={(int(k), int(e)): [tuple(h) for h in hist] for k, e, hist in d["fronts"]})
+                   fronts={(int(k), int(e)): [tuple(h) for h in hist] for k, e, hist in d["fronts"]},
+                   propped={int(k): PackWidth(*p) for k, p in d.get("propped", {}).items()},
+                   drained={int(k): float(v) for k, v in d.get("drained", {}).items()})
 
 
 @dataclass
@@ -174,14 +189,18 @@ class HydraulicModel:
     stabilisation β h³/E' (``lubrication.fluid_terms``); ``tip``: the propagation
     condition (``asymptote.TipCondition``); ``search``: the settings of the Δt search
     (``timestep.SearchSettings``); ``control``: ``"toughness"`` or ``"mass-balance"``
-    (module docstring). ``origins[k]``: the material point σ = 0 of HF crack k.
+    (module docstring); ``proppant``: the pack of the propped fractures (``prop``;
+    k_p default ``penalty``). ``origins[k]``: the material point σ = 0 of HF crack k;
+    ``hf``: the fluid-filled cracks, ``propped``: crack → pack width of the propped ones
+    (``sync`` sets both from a geometry and a fluid state).
     """
 
     def __init__(self, elastic: ElasticModel, fluid: Fluid, injections: list[Injection], geo: Geometry,
                  penalty: float | None = None, law=cubic_law, options: dict | None = None,
                  residual_aperture: float = 1e-7, stabilization: float = 10.0, tip: TipCondition = TipCondition(),
                  control: str = "toughness", search: timestep.SearchSettings = timestep.SearchSettings(),
-                 hf_contact: ContactParameters | None = None, nf_contact: dict[int, ContactParameters] | None = None):
+                 hf_contact: ContactParameters | None = None, nf_contact: dict[int, ContactParameters] | None = None,
+                 proppant: Proppant | None = None):
         self.el, self.fluid, self.injections = elastic, fluid, list(injections)
         self.law, self.tip, self.search = law, tip, search
         if control not in ("toughness", "mass-balance"):
@@ -201,7 +220,9 @@ class HydraulicModel:
         for k in self.nf_contact:
             if geo.cracks[k].kind != "NF":
                 raise ValueError(f"nf_contact: crack {k} is not a natural fracture")
+        self.proppant = proppant or Proppant()
         self.hf = [k for k, c in enumerate(geo.cracks) if c.kind == "HF"]
+        self.propped: dict[int, PackWidth] = {}
         for inj in self.injections:
             if inj.crack not in self.hf:
                 raise ValueError(f"injection {inj.name!r}: crack {inj.crack} is not a hydraulic fracture")
@@ -221,7 +242,7 @@ class HydraulicModel:
         m = self.el
         return EnrichedSpace(m.bg, geo, opts=m.cut_options, quadrature_degree=m.quadrature_degree,
                              tip_radius_factor=m.tip_radius_factor, pressure=True,
-                             fluid_points=[(i.crack, i.x) for i in self.injections],
+                             fluid_points=[(i.crack, i.x) for i in self.injections if i.crack in self.hf],
                              pressure_scale=m.material.E_prime, holes=m.md.holes)
 
     def problem(self, es: EnrichedSpace, frozen_pressure: bool = False) -> Coupled:
@@ -241,11 +262,13 @@ class HydraulicModel:
                               fem.Constant(cm, self.penalty), self.law, w_res,
                               stab=fem.Constant(cm, self.stabilization * m.bg.hmin**3 / m.material.E_prime),
                               friction=(kT, coulomb(tan_phi, cf)))
-        if self.nf_contact:
-            F_fluid = F_fluid + FaceContact(self.nf_contact)(es, w, z, dS)
+        dry = self.dry_contact()
+        if dry is not None:
+            F_fluid = F_fluid + dry(es, w, z, dS)
         # the contact tractions of the interaction integral and the contact outputs: the
-        # same law on the HF faces (k_N the penalty) and the NF faces
-        contact = FaceContact({**{k: hf for k in self.hf}, **self.nf_contact})
+        # same law on the HF faces (k_N the penalty), the NF and the propped faces
+        contact = FaceContact({**{k: hf for k in self.hf}, **dry.params} if dry else {k: hf for k in self.hf},
+                              dry.offsets if dry else None)
         held = m.constrained_dofs(es)
         if frozen_pressure:
             held = np.union1d(held, es.columns.owned("p"))
@@ -255,6 +278,52 @@ class HydraulicModel:
                                  source=source, column_loads=self._wellbore_walls(es),
                                  constraints=slv.Constraints(held), petsc_options={**self.options, **m.petsc_options})
         return Coupled(pb, State(es, u_bg, w, pb, m.sigma_bg, sigma_cut, contact=contact), dt, w_res, source)
+
+    def dry_contact(self) -> FaceContact | None:
+        """The contact law of the faces without fluid: the natural fractures' and, with
+        the pack width as offset, the propped fractures' (k_N the pack stiffness, the
+        friction of closed HF faces); None if there are none."""
+        hf = self.hf_contact
+        kp = self.proppant.stiffness or self.penalty
+        pf = {k: ContactParameters(kp, hf.kT, hf.phi_f, hf.c_f) for k in self.propped}
+        return FaceContact({**self.nf_contact, **pf}, self.propped) if self.nf_contact or pf else None
+
+    # -- stages -------------------------------------------------------------------------
+    def sync(self, geo: Geometry, fs: FluidState) -> None:
+        """The fluid-filled and the propped cracks of ``geo`` and ``fs`` (after a prop or
+        a restart)."""
+        self.hf = [k for k, c in enumerate(geo.cracks) if c.kind == "HF"]
+        self.propped = {k: fs.propped[k] for k, c in enumerate(geo.cracks) if c.kind == "PF"}
+
+    def prop(self, geo: Geometry, fs: FluidState, k: int) -> PackWidth:
+        """Prop HF crack k at the end of its pumping (module docstring): its pack width
+        w_p = w_o·c/η from the last aperture samples (``Proppant.width``) is kept in
+        ``fs`` with its stored volume as drained; the crack (in ``geo``) becomes a
+        propped fracture whose active tips are "propped". Returns the pack width."""
+        if k not in self.hf:
+            raise ValueError(f"prop: crack {k} is not a fluid-filled hydraulic fracture")
+        sq, wq, weights = fs.samples.pop(k, (np.empty(0),) * 3)
+        s_abs = sq + geo.cracks[k].arc_length(self.origins[k][None])[0]
+        width = PackWidth.from_traces(s_abs, self.proppant.width(wq / np.maximum(weights, 1e-300)),
+                                      evaluate.trace_points())
+        fs.propped[k] = width
+        fs.drained[k] = float(wq.sum())
+        crack = geo.cracks[k]
+        crack.kind = "PF"
+        crack.state = ["propped" if st == "active" else st for st in crack.state]
+        self.sync(geo, fs)
+        return width
+
+    def closure(self, geo: Geometry) -> HydraulicStep:
+        """The state once every stage is propped and drained: elasticity with the faces
+        on their packs (``dry_contact``), no fluid; a step of Δt = 0."""
+        t0 = time.perf_counter()
+        state = self.el.solve(geo.copy(), face_terms=self.dry_contact())
+        sifs = self.el.sifs(state)
+        c, n = state.problem.counters, len(state.es.tips)
+        return HydraulicStep(state, sifs, np.zeros(n), np.full(n, np.nan), 0.0, "closure",
+                             "every stage propped: the faces closed on their packs", {}, {}, c.solves,
+                             c.iterations, c.failures, time.perf_counter() - t0, False)
 
     def _wellbore_walls(self, es) -> tuple[slv.ColumnLoad, ...]:
         """A meshed wellbore an HF runs through carries the wellbore pressure p_w on its
@@ -585,6 +654,9 @@ class HydraulicModel:
         row = {}
         for inj in self.injections:
             k = inj.crack
+            if k not in self.hf:  # propped and drained
+                row[f"Q_{inj.name}"], row[f"V_{inj.name}"] = 0.0, fs.injected.get(inj.name, 0.0)
+                continue
             s_inj = float(self.sigma(es.geo, k, inj.x[None])[0])
             row[f"p_{inj.name}"] = self.injection_pressure(es, rec.state.problem.x, inj)
             row[f"w_{inj.name}"] = float(aperture_at(rec.samples[k], s_inj, outside=None))
@@ -593,18 +665,21 @@ class HydraulicModel:
         return row
 
     def balance(self, es: EnrichedSpace, fs: FluidState) -> list[dict]:
-        """Per connected fluid network (cracks joined by a shared dof): injected, stored
-        and leaked volumes (m²) and the balance error (injected − stored − leaked)
-        relative to the volume injected into the network (or, into a network not yet
-        pumped, into all of them)."""
+        """Per connected fluid network (cracks joined by a shared dof; each propped
+        fracture on its own): injected, stored, leaked and drained volumes (m²) and the
+        balance error (injected − stored − leaked − drained) relative to the volume
+        injected into the network (or, into a network not yet pumped, into all of them)."""
         out = []
         total = sum(fs.injected.values())
-        for comp in es.fluid.components:
+        comps = (list(es.fluid.components) if es.fluid is not None else []) + [[k] for k in self.propped]
+        for comp in comps:
             inj = sum(fs.injected.get(i.name, 0.0) for i in self.injections if i.crack in comp)
             st = sum(fs.stored(k) for k in comp)
             lk = sum(fs.leaked.get(k, 0.0) for k in comp)
-            err = (inj - st - lk) / max(inj if inj > 0 else total, 1e-300)
-            out.append({"cracks": comp, "injected": inj, "stored": st, "leaked": lk, "balance_error": err})
+            dr = sum(fs.drained.get(k, 0.0) for k in comp)
+            err = (inj - st - lk - dr) / max(inj if inj > 0 else total, 1e-300)
+            out.append({"cracks": comp, "injected": inj, "stored": st, "leaked": lk, "drained": dr,
+                        "balance_error": err})
         return out
 
 

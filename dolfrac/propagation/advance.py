@@ -201,11 +201,13 @@ def local_symmetry(geo, tips, sifs: list[dict], kinks: dict, obs: Obstacles, tip
     K_II,prev at α = 0 (the straight continuation sees about the same field) to
     K_II at α, so K_II = 0 at α* = α K_II,prev/(K_II,prev − K_II): the last segment is
     turned to α* about its start (same length). ``kinks``: the ``advance_tips`` of the
-    last step. Returns the number of tips turned (the step is then solved again)."""
+    last step; only active tips turn. Returns the number of tips turned (the step is then
+    solved again)."""
     moved = 0
     for t, (tip, s) in enumerate(zip(tips, sifs)):
         k = kinks.get((tip.crack, tip.end))
-        if k is None or s["KI"] <= 0:
+        # a tip that stopped (arrested at an obstacle, propped) keeps its path
+        if k is None or s["KI"] <= 0 or geo.cracks[tip.crack].state[0 if tip.end == 0 else 1] != "active":
             continue
         if s["KII"] * k.KII >= 0 or abs(s["KII"]) <= LOCAL_SYMMETRY * s["KI"]:
             continue

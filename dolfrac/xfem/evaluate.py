@@ -94,6 +94,13 @@ def at_points(es, w: fem.Function, u_bg: fem.Function, x: np.ndarray):
     return u, g
 
 
+def trace_points(degree: int = 4) -> np.ndarray:
+    """The Gauss–Legendre points (nq,) on [0, 1] of each facet in ``crack_traces``."""
+    import basix
+
+    return basix.make_quadrature(basix.CellType.interval, degree)[0][:, 0]
+
+
 def crack_traces(es, w: fem.Function, k: int, degree: int = 4):
     """The opening of crack k at the Gauss points of its cut-mesh facets, exactly as the
     UFL facet integrals see it (the same trace formula, ``kinds.facet_values`` being
@@ -102,7 +109,8 @@ def crack_traces(es, w: fem.Function, k: int, degree: int = 4):
     point can land on the wrong side of the crack, however thin the sub-cell.
 
     Returns (x (n, 2) points, m; w (n,) openings, m; weights (n,), m) over the facets
-    this rank owns: Σ w·weights = ∫ w dΓ of the assembled forms. The opening is the
+    this rank owns, facet by facet (``trace_points`` on each, in order): Σ w·weights =
+    ∫ w dΓ of the assembled forms. The opening is the
     jump across each facet along the facet's own normal (from one of its cells into
     the other: −n('+') of UFL), so it is positive where the faces separate, whatever
     the orientation of the crack polyline."""
