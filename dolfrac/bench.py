@@ -254,7 +254,7 @@ def measure(n_cells: int, comm=MPI.COMM_WORLD, cold_jit: bool = True, repeat: in
     sifs = model.sifs(state)
     t["SIF"] = _max(comm, time.perf_counter() - t0)
 
-    nnz = {"A": _nnz(problem.A), "K": _nnz(K)}
+    nnz = {"A": sum(_nnz(p.A) for p in problem._parts), "K": _nnz(K)}
     Acut = fpetsc.create_matrix(problem.J[1][1])
     nnz["A_cut"] = int(Acut.getInfo(PETSc.Mat.InfoType.GLOBAL_SUM)["nz_allocated"])
     Acut.destroy()

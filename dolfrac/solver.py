@@ -157,18 +157,18 @@ class EnrichedProblem:
              [None, fem.form(ufl.derivative(F_cut, w), jit_options=jit)]]
         P = es.P
         self.P = P
-        self._parts = [_JacobianPart(fpetsc.create_matrix(J), J, P, constant=F_faces is not None)]
-        self.A, self.J = self._parts[0].A, J  # the stacked [background | cut] matrix and its forms
+        self.J = J  # the Jacobian forms of the [background | cut] blocks
+        # one part per block, each with its own matrix and rows of P: a matrix per form
+        # keeps the block size of its space (creating the stacked [background | cut]
+        # matrix instead cost 0.2-0.5 s per geometry at 30k cells)
+        nb = 2 * es.bg.imap.size_local
+        nw = es.W.dofmap.index_map.size_local * es.W.dofmap.index_map_bs
+        P_bg, P_cut = self._row_blocks(P, ((0, nb), (nb, nw)))
+        self._parts = [_JacobianPart(fpetsc.create_matrix(J[0][0]), J[0][0], P_bg, constant=F_faces is not None),
+                       _JacobianPart(fpetsc.create_matrix(J[1][1]), J[1][1], P_cut, constant=F_faces is not None)]
         if F_faces is not None:
             J_nl = fem.form(ufl.derivative(F_faces, w), jit_options=jit)
-            r0 = P.getOwnershipRange()[0]
-            nw = es.W.dofmap.index_map.size_local * es.W.dofmap.index_map_bs
-            rows = PETSc.IS().createStride(nw, r0 + 2 * es.bg.imap.size_local, 1, comm=es.comm)
-            cols = PETSc.IS().createStride(P.getLocalSize()[1], P.getOwnershipRangeColumn()[0], 1, comm=es.comm)
-            self._parts.append(_JacobianPart(fpetsc.create_matrix(J_nl), J_nl, P.createSubMatrix(rows, cols),
-                                             constant=False))
-            rows.destroy()
-            cols.destroy()
+            self._parts.append(_JacobianPart(fpetsc.create_matrix(J_nl), J_nl, P_cut, constant=False))
         self.timings["forms"] = time.perf_counter() - t0
         self.x = P.createVecRight()
         self._y = P.createVecLeft()
@@ -195,6 +195,20 @@ class EnrichedProblem:
         self._set_options(petsc_options or {})
         self.history: list[float] = []
         self.snes.setMonitor(lambda s, it, norm: self.history.append(norm))
+
+    @staticmethod
+    def _row_blocks(P: PETSc.Mat, blocks) -> list[PETSc.Mat]:
+        """The rows [start, start + n) (local, on every rank) of P for each (start, n)."""
+        r0 = P.getOwnershipRange()[0]
+        comm = P.getComm()
+        cols = PETSc.IS().createStride(P.getLocalSize()[1], P.getOwnershipRangeColumn()[0], 1, comm=comm)
+        out = []
+        for start, n in blocks:
+            rows = PETSc.IS().createStride(n, r0 + start, 1, comm=comm)
+            out.append(P.createSubMatrix(rows, cols))
+            rows.destroy()
+        cols.destroy()
+        return out
 
     def __enter__(self):
         return self
@@ -384,7 +398,7 @@ class EnrichedProblem:
         return self.x
 
     def destroy(self):
-        parts = [o for p in self._parts for o in (p.A, p.K, p.P if p.P is not self.P else None)]
+        parts = [o for p in self._parts for o in (p.A, p.K, p.P)]
         cols = [b for _, b, _ in self._columns]
         objs = (self.snes, self.K, self._fixed, *parts, *cols, self.x, self._y, self._r, self.f, *self.b)
         for o in {id(o): o for o in objs if o is not None}.values():

@@ -302,9 +302,10 @@ def classify(cells_x: np.ndarray, cracks: list[Crack], cavities: list[Cavity], t
         piece.append(touched)
         sides = np.zeros((n, 2))
         sides[np.arange(n), (phi_c > 0).astype(int)] = solid
-        for c in np.nonzero(touched & ~inside)[0]:
+        cut_cells = np.nonzero(touched & ~inside)[0]
+        for c, lines in zip(cut_cells, crack_lines_of_cells(crack, cells_x[cut_cells])):
             cavs = [cav for j, cav in enumerate(cavities) if cavity_cut[j][c]]
-            sub = subdivide_cell(cells_x[c], crack_lines(crack, cells_x[c]), [], cavs,
+            sub = subdivide_cell(cells_x[c], lines, [], cavs,
                                  CutOptions(0, 0.3, CutOptions.cavity_levels if cavs else 0))
             s = crack.signed_distance(sub.mean(axis=1)) > 0
             ar = np.abs(triangle_area(sub))
@@ -319,16 +320,21 @@ def classify(cells_x: np.ndarray, cracks: list[Crack], cavities: list[Cavity], t
 
 def crack_lines(crack: Crack, tri: np.ndarray) -> list[tuple[np.ndarray, float]]:
     """(unit normal, offset) of the lines of crack segments that touch triangle tri."""
-    h = np.max(np.linalg.norm(tri - np.roll(tri, 1, axis=0), axis=1))
+    return crack_lines_of_cells(crack, tri[None])[0]
+
+
+def crack_lines_of_cells(crack: Crack, tris: np.ndarray) -> list[list[tuple[np.ndarray, float]]]:
+    """``crack_lines`` of each triangle of tris (n, 3, 2), clipped all at once (one
+    ``segment_clip`` call: per cell it was half the time of the classification)."""
+    h = np.max(np.linalg.norm(tris - np.roll(tris, 1, axis=1), axis=2), axis=1)
     tol = GEOM_TOL * h
-    out = []
     a, b = crack.segments
     L = np.linalg.norm(b - a, axis=1)
-    for s in np.nonzero(segment_clip(tri[None], a, b, np.array([tol]))[0] * L > tol)[0]:
-        d = (b[s] - a[s]) / L[s]
-        n = np.array([-d[1], d[0]])
-        out.append((n, n @ a[s]))
-    return out
+    d = (b - a) / L[:, None]
+    n = np.stack([-d[:, 1], d[:, 0]], axis=1)
+    c = np.einsum("sk,sk->s", n, a)
+    hit = segment_clip(tris, a, b, tol) * L[None, :] > tol[:, None]
+    return [[(n[s], c[s]) for s in np.nonzero(row)[0]] for row in hit]
 
 
 def _cells_containing(cells_x: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -372,8 +378,12 @@ def build_subcells(cells_x: np.ndarray, region: np.ndarray, cls: CellClassificat
         _, g = crack.signed_distance_gradient(np.asarray(p, float)[None])
         for c in region[_cells_containing(cells_x[region], np.asarray(p, float))]:
             split_by_cell.setdefault(int(c), []).append((np.asarray(p, float), g[0]))
+    lines_of = {}  # (crack, cell) -> crack_lines
+    for k, cr in enumerate(cracks):
+        on = region[cls.piece[k][region]]
+        lines_of.update(zip(((k, int(c)) for c in on), crack_lines_of_cells(cr, cells_x[on])))
     for c in region:
-        lines = [ln for k, cr in enumerate(cracks) if cls.piece[k][c] for ln in crack_lines(cr, cells_x[c])]
+        lines = [ln for k in range(len(cracks)) if cls.piece[k][c] for ln in lines_of[(k, int(c))]]
         cavs = [cav for j, cav in enumerate(cavities) if cls.cavity_cut[j][c]]
         tps = tip_by_cell.get(int(c), [])
         spl = split_by_cell.get(int(c), [])

@@ -30,24 +30,28 @@ def pressure(es, w):
 
 def cell_integrals(es):
     """(tag, quadrature degree, G) of each group of cut-mesh cells: integrate a
-    cut-mesh cell term as Σ term(G)·dx(tag, degree=degree)."""
-    return [(tag, deg, es.G[tag]) for tag, deg in es.quadrature.items()]
+    cut-mesh cell term as Σ term(G)·dx(tag, degree=degree). G is None on the cells
+    without enrichment (``kinds.CUT_STD``): there u = u_std, and the kernel is that of
+    plain P1 elasticity."""
+    return [(tag, deg, es.G.get(tag)) for tag, deg in es.quadrature.items()]
 
 
 def displacement(es, w, G):
-    """UFL displacement of Eq. (7) in the cut-mesh cells (G: ``cell_integrals``)."""
+    """UFL displacement of Eq. (7) in the cut-mesh cells (G: ``cell_integrals``;
+    None: no enrichment, u = u_std)."""
     fields = split(es, w)
     u = fields[0]
-    for e, a in enumerate(fields[1:]):
+    for e, a in enumerate(fields[1:] if G is not None else ()):
         u = u + G[3 * e] * a
     return u
 
 
 def displacement_gradient(es, w, G):
-    """∇u of Eq. (7) in the cut-mesh cells: ∇u_std + Σ_e (F_e ∇a_e + a_e ⊗ ∇F_e)."""
+    """∇u of Eq. (7) in the cut-mesh cells: ∇u_std + Σ_e (F_e ∇a_e + a_e ⊗ ∇F_e)
+    (G None: ∇u_std)."""
     fields = split(es, w)
     g = ufl.grad(fields[0])
-    for e, a in enumerate(fields[1:]):
+    for e, a in enumerate(fields[1:] if G is not None else ()):
         dF = ufl.as_vector([G[3 * e + 1], G[3 * e + 2]])
         g = g + G[3 * e] * ufl.grad(a) + ufl.outer(a, dF)
     return g

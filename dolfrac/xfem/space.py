@@ -33,7 +33,7 @@ from scipy import sparse
 from dolfrac.xfem import cut, intmesh
 from dolfrac.xfem.background import Background
 from dolfrac.xfem.geometry import Geometry
-from dolfrac.xfem.kinds import CUT_PLAIN, CUT_TIP, REGISTRY, NodeContext, face_tag
+from dolfrac.xfem.kinds import CUT_PLAIN, CUT_STD, CUT_TIP, REGISTRY, NodeContext, face_tag
 from dolfrac.xfem.layout import BlockLayout, node_forward
 
 
@@ -303,7 +303,10 @@ class EnrichedSpace:
         """W (fields), DG0 cell data, and G = (F_e, ∂F_e/∂x, ∂F_e/∂y) for every
         enriched field e at the quadrature points: degree ``quadrature_degree`` on the
         cells where a branch function lives (tag CUT_TIP), degree 2 elsewhere
-        (CUT_PLAIN: H and P are constant per sub-cell, P1 gradients constant)."""
+        (CUT_PLAIN: H and P are constant per sub-cell, P1 gradients constant). The
+        sub-cells of parents without enriched nodes (CUT_STD: cut by a cavity only)
+        have no G: their kernel is plain P1 elasticity (most sub-cells of a cavity's
+        boundary; the full kernel over them was 80 % of the cut-mesh assembly)."""
         cm = self.cmesh
         nf = self.n_fields
         nd = max(self.n_data, 1)
@@ -331,12 +334,14 @@ class EnrichedSpace:
         for s, _, on in on_cells:
             if not s.kind.constant_per_cell:
                 tip |= on
-        tags = np.where(tip, CUT_TIP, CUT_PLAIN).astype(np.int32)
+        enriched = (self.cell_instance >= 0).any(axis=1)
+        tags = np.where(tip, CUT_TIP, np.where(enriched, CUT_PLAIN, CUT_STD)).astype(np.int32)
         self.cut_cell_tags = dmesh.meshtags(cm, 2, np.arange(ncell, dtype=np.int32), tags)
         ne = max(nf - 1, 1)
         self.G: dict[int, fem.Function] = {}
-        self.quadrature = {CUT_PLAIN: 2, CUT_TIP: self.quadrature_degree}
-        for tag, deg in self.quadrature.items():
+        self.quadrature = {CUT_PLAIN: 2, CUT_TIP: self.quadrature_degree, CUT_STD: 2}
+        for tag in (CUT_PLAIN, CUT_TIP):
+            deg = self.quadrature[tag]
             pts, wts = basix.make_quadrature(basix.CellType.triangle, deg)
             Q = fem.functionspace(cm, basix.ufl.quadrature_element("triangle", (3 * ne,), points=pts, weights=wts))
             G = fem.Function(Q, name=f"enrichment_functions_{tag}")
