@@ -64,9 +64,11 @@ __all__ = [
     "Crack",
     "Fluid",
     "InSitu",
+    "Load",
     "Material",
     "Mesh",
     "Output",
+    "Probe",
     "Propagation",
     "Solver",
     "Traction",
@@ -91,11 +93,16 @@ STATE_KEYS = ("step", "kind", "cracks", "penetrated", "strategy", "kinks", "kink
 STATE_CRACK_KEYS = ("points", "tip_start", "tip_end", "kind", "state")
 TIP_STATES = ("active", "none", "penetrated", "left-domain")
 
-GeneratorName = Literal["plate", "plate_with_hole", "panel", "base_case", "two_stage",
+GeneratorName = Literal["plate", "plate_with_hole", "plate_with_holes", "panel", "base_case", "two_stage",
                         "frictional_plate"]
-BoundaryName = Literal["left", "right", "bottom", "top", "wellbore"]
+SideName = Literal["left", "right", "bottom", "top"]
 GENERATORS: tuple[str, ...] = get_args(GeneratorName)
-BOUNDARIES: tuple[str, ...] = get_args(BoundaryName)
+SIDES: tuple[str, ...] = get_args(SideName)
+# Boundaries of every mesh with a wellbore; plate_with_holes names its holes' walls
+# (``Mesh.holes``: "hole0", "hole1", ... or the names given in mesh.params.holes).
+BOUNDARIES: tuple[str, ...] = (*SIDES, "wellbore")
+HOLE_KEYS = ("center", "radius", "h", "width", "name")  # as meshes.generators.HOLE_KEYS
+MAX_PROBE_SAMPLES = 10_000  # sample points of all [[probe]] lines together
 
 # Keyword parameters of the generators in meshes/generators.py (kept in sync by a test).
 # "required" have no default in the generator; everything else is optional.
@@ -103,6 +110,7 @@ GENERATOR_PARAMS: dict[str, dict[str, tuple[str, ...]]] = {
     "plate": {"required": ("width", "height", "h"), "optional": ("center", "refine")},
     "plate_with_hole": {"required": ("width", "height", "h"),
                         "optional": ("hole_center", "hole_radius", "h_hole", "refine")},
+    "plate_with_holes": {"required": ("width", "height", "h", "holes"), "optional": ("center", "refine")},
     "panel": {"required": (), "optional": ("h", "h_crack", "crack_band")},
     "base_case": {"required": (), "optional": ("h", "h_hole", "h_path", "path_band",
                                                "h_cavity", "cavity_band")},
@@ -404,6 +412,52 @@ def _check_name(name: str) -> str:
     return name
 
 
+def _check_boundary_name(name: str) -> str:
+    """A side, "wellbore", or a hole's name (checked against the mesh by ``Case``)."""
+    if not _NAME_RE.fullmatch(name) or len(name) > 100:
+        raise ValueError(f"must be one of {', '.join(map(repr, BOUNDARIES))} or the name of a hole of "
+                         f"plate_with_holes (got {_short(name)})")
+    return name
+
+
+def _hole_issues(holes, loc) -> list:
+    """Problems of ``mesh.params.holes`` (plate_with_holes): a non-empty array of tables
+    with ``center`` and ``radius`` (and optional ``h``, ``width`` > 0 and a ``name``
+    that is not a side's or another hole's)."""
+    if not (isinstance(holes, list) and holes):
+        return [(loc, "must be a non-empty array of hole tables (write [[mesh.params.holes]] with "
+                      "center and radius)")]
+    issues, names = [], {}
+    for i, hole in enumerate(holes):
+        where = loc + (i,)
+        if not isinstance(hole, Mapping):
+            issues.append((where, f"must be a table with center and radius (got {_show(hole)})"))
+            continue
+        issues += [(where, _unknown_key(k, list(HOLE_KEYS))) for k in hole if k not in HOLE_KEYS]
+        c = hole.get("center")
+        if c is None:
+            issues.append((where + ("center",), "required (the hole's centre [x, y], m)"))
+        elif not (isinstance(c, list) and len(c) == 2 and all(map(_is_real, c))):
+            issues.append((where + ("center",), f"must be a point [x, y] (got {_show(c)})"))
+        for key in ("radius", "h", "width"):
+            v = hole.get(key)
+            if v is None:
+                if key == "radius":
+                    issues.append((where + (key,), "required (m)"))
+            elif not (_is_real(v) and v > 0):
+                issues.append((where + (key,), f"must be a finite number > 0 (m) (got {_show(v)})"))
+        name = hole.get("name", f"hole{i}")
+        if not isinstance(name, str) or not _NAME_RE.fullmatch(name) or len(name) > 100:
+            issues.append((where + ("name",), f"must be a simple name of letters, digits, '.', '_' or '-' "
+                                              f"(got {_show(name)})"))
+        elif name in BOUNDARIES or name in names:
+            other = "a side of the plate" if name in BOUNDARIES else f"holes[{names[name]}]"
+            issues.append((where + ("name",), f"{name!r} already names {other}"))
+        else:
+            names[name] = i
+    return issues
+
+
 class CaseInfo(_Section):
     """``[case]``: name (also the default output folder), kind, description."""
 
@@ -498,6 +552,8 @@ class Mesh(_Section):
                         and value[0] < value[2] and value[1] < value[3]):
                     issues.append((loc, f"must be [xmin, ymin, xmax, ymax] with xmin < xmax and "
                                         f"ymin < ymax (got {_show(value)})"))
+            elif key == "holes":
+                issues += _hole_issues(value, loc)
             elif key == "refine":
                 if not isinstance(value, list):
                     issues.append((loc, "must be an array of refinement tables "
@@ -508,13 +564,19 @@ class Mesh(_Section):
         for key in spec["required"]:
             if key not in p:
                 issues.append((("params", key), f"required by generator {self.generator!r} (m)"))
-        if not issues and self.hole() is not None:
-            (cx, cy), r = self.hole()
+        if not issues:
             x0, y0, x1, y1 = self.bounds()
-            if not (x0 < cx - r and cx + r < x1 and y0 < cy - r and cy + r < y1):
-                issues.append((("params", "hole_center"),
-                               f"the hole (centre {_pt((cx, cy))}, radius {_fmt(r)}) is not "
-                               f"strictly inside the domain {_dom(self.bounds())}"))
+            where = (("params", "hole_center"),) if self.generator != "plate_with_holes" else \
+                tuple(("params", "holes", i) for i in range(len(self.holes())))
+            for loc, (name, (cx, cy), r) in zip(where, self.holes()):
+                if not (x0 < cx - r and cx + r < x1 and y0 < cy - r and cy + r < y1):
+                    issues.append((loc, f"the hole (centre {_pt((cx, cy))}, radius {_fmt(r)}) is not "
+                                        f"strictly inside the domain {_dom(self.bounds())}"))
+            for i, (_, ci, ri) in enumerate(self.holes()):
+                for j, (_, cj, rj) in enumerate(self.holes()[:i]):
+                    if math.dist(ci, cj) <= ri + rj:
+                        issues.append((where[i], f"overlaps or touches holes[{j}] (centre distance "
+                                                 f"{_fmt(math.dist(ci, cj))} m, radii {_fmt(ri)} + {_fmt(rj)} m)"))
         if not issues:
             issues += self._size_issues()
         if issues:
@@ -534,11 +596,20 @@ class Mesh(_Section):
         if self.generator in _FIXED_BOUNDS:
             return _FIXED_BOUNDS[self.generator]
         w, h = float(self.params["width"]), float(self.params["height"])
-        # plate_with_hole is always centred at (0, 0); plate at `center`.
-        cx, cy = (self.params.get("center", (0.0, 0.0)) if self.generator == "plate"
+        # plate_with_hole is always centred at (0, 0); plate and plate_with_holes at `center`.
+        cx, cy = (self.params.get("center", (0.0, 0.0)) if self.generator in ("plate", "plate_with_holes")
                   else (0.0, 0.0))
         cx, cy = float(cx), float(cy)
         return (cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2)
+
+    def holes(self) -> list[tuple[str, tuple[float, float], float]]:
+        """(boundary name, (cx, cy), radius) of every meshed hole: the wellbore, or the
+        holes of ``plate_with_holes`` ("hole<i>" unless named)."""
+        if self.generator == "plate_with_holes":
+            return [(str(hh.get("name", f"hole{i}")), (float(hh["center"][0]), float(hh["center"][1])),
+                     float(hh["radius"])) for i, hh in enumerate(self.params["holes"])]
+        hole = self.hole()
+        return [] if hole is None else [("wellbore", *hole)]
 
     def hole(self) -> tuple[tuple[float, float], float] | None:
         """((cx, cy), radius) of the meshed wellbore hole, or None."""
@@ -578,17 +649,60 @@ class InSitu(_Section):
 
 
 class Traction(_Section):
-    """``[[traction]]``: a constant traction vector [tx, ty] (Pa) on a named boundary."""
+    """``[[traction]]``: a constant traction vector [tx, ty] (Pa) on a named boundary,
+    or a pressure p (Pa): the traction −p n, n the outward normal of the rock (on a
+    hole's wall p pushes the wall away from the hole: an internal pressure)."""
 
-    UNIT_KEYS = {"value_MPa": ("value", "1e6", "MPa", "Pa")}
-    boundary: BoundaryName
-    value: Vector
+    UNIT_KEYS = {"value_MPa": ("value", "1e6", "MPa", "Pa"), "pressure_MPa": ("pressure", "1e6", "MPa", "Pa")}
+    boundary: Annotated[StrictStr, AfterValidator(_check_boundary_name)]
+    value: Vector | None = None
+    pressure: Num | None = None
+
+    @model_validator(mode="after")
+    def _check(self):
+        if (self.value is None) == (self.pressure is None):
+            raise _Issues([((), "give either `value` = [tx, ty] (a traction, Pa) or `pressure` "
+                                "(Pa, the traction -p n)")])
+        return self
+
+
+class Load(_Section):
+    """``[[load]]``: a point force [fx, fy] (N per m of thickness) at ``point`` [x, y] (m)."""
+
+    UNIT_KEYS = {"force_kN": ("force", "1e3", "kN/m", "N/m")}
+    point: Point
+    force: Annotated[tuple[float, float], _pair_validator("a force [fx, fy] of two numbers (N/m)")]
+
+
+class Probe(_Section):
+    """``[[probe]]``: where σ and u are written at every step (``steps/probes_XXXX.csv``):
+    a ``point`` [x, y], or a ``line`` [[x0, y0], [x1, y1]] sampled at ``n`` equally
+    spaced points (ends included), with the opening and slip of every crack it crosses."""
+
+    name: Annotated[StrictStr, AfterValidator(_check_name)] | None = None
+    point: Point | None = None
+    line: tuple[Point, Point] | None = None
+    n: Annotated[StrictInt, Field(ge=2, le=MAX_PROBE_SAMPLES)] = 50
+
+    @model_validator(mode="after")
+    def _check(self):
+        issues = []
+        if (self.point is None) == (self.line is None):
+            issues.append(((), "give either `point` = [x, y] or `line` = [[x0, y0], [x1, y1]]"))
+        elif self.point is not None and "n" in self.model_fields_set:
+            issues.append((("n",), "only for a `line` (the number of sample points)"))
+        elif self.line is not None and math.dist(*self.line) == 0:
+            issues.append((("line",), f"the two ends are the same point {_pt(self.line[0])}"))
+        if issues:
+            raise _Issues(issues)
+        return self
 
 
 class BC(_Section):
-    """``[[bc]]``: displacement constraint on a boundary, or at one point."""
+    """``[[bc]]``: displacement constraint on a boundary (a side or a hole's wall: a
+    ``"fixed"`` wall is a rigid pin bonded to the hole), or at one point."""
 
-    boundary: BoundaryName | None = None
+    boundary: Annotated[StrictStr, AfterValidator(_check_boundary_name)] | None = None
     type: Literal["fixed", "roller_x", "roller_y", "point_fixed", "point_roller_x", "point_roller_y"]
     point: Point | None = None
 
@@ -882,11 +996,11 @@ def _segment_enters(p, q, bounds, tol) -> bool:
 
 
 class _Domain:
-    """The meshed rectangle and its wellbore hole, with the tolerance of the point checks
-    (1e-12 of the domain size)."""
+    """The meshed rectangle and its meshed holes ((name, centre, radius), ``Mesh.holes``),
+    with the tolerance of the point checks (1e-12 of the domain size)."""
 
-    def __init__(self, bounds, hole):
-        self.bounds, self.hole = bounds, hole
+    def __init__(self, bounds, holes):
+        self.bounds, self.holes = bounds, list(holes)
         x0, y0, x1, y1 = bounds
         self.width, self.height = x1 - x0, y1 - y0
         self.tol = 1e-12 * max(self.width, self.height)
@@ -908,12 +1022,17 @@ class _Domain:
         dx, dy = 0.5 * self.width + self.tol, 0.5 * self.height + self.tol
         return x0 - dx <= p[0] <= x1 + dx and y0 - dy <= p[1] <= y1 + dy
 
-    def in_hole(self, p) -> bool:
-        return self.hole is not None and math.dist(p, self.hole[0]) < self.hole[1] - self.tol
+    def hole_at(self, p) -> int | None:
+        """The index of the hole that p lies strictly inside, or None."""
+        return next((i for i, (_, c, r) in enumerate(self.holes) if math.dist(p, c) < r - self.tol), None)
 
-    def hole_text(self) -> str:
-        (c, r) = self.hole
-        return f"the wellbore hole (centre {_pt(c)}, radius {_fmt(r)})"
+    def in_hole(self, p) -> bool:
+        return self.hole_at(p) is not None
+
+    def hole_text(self, i: int) -> str:
+        name, c, r = self.holes[i]
+        what = "the wellbore hole" if name == "wellbore" else f"hole {name!r}"
+        return f"{what} (centre {_pt(c)}, radius {_fmt(r)})"
 
 
 def _crack_point_issues(domain: _Domain, points, loc) -> list:
@@ -932,8 +1051,8 @@ def _crack_point_issues(domain: _Domain, points, loc) -> list:
             issues.append((where, f"point {_pt(p)} lies {side} the domain {domain.text} "
                                   f"(only an end point of an edge crack may)"))
         elif domain.in_hole(p):
-            issues.append((where, f"point {_pt(p)} lies inside {domain.hole_text()}; only an end "
-                                  f"point may (a crack starts at the wellbore wall)"))
+            issues.append((where, f"point {_pt(p)} lies inside {domain.hole_text(domain.hole_at(p))}; only "
+                                  f"an end point may (a crack starts at the wall)"))
     for j in range(n - 1):
         if not _segment_enters(points[j], points[j + 1], domain.bounds, domain.tol):
             issues.append((loc, f"segment {j} ({_pt(points[j])} to {_pt(points[j + 1])}) lies "
@@ -987,7 +1106,7 @@ def crossing_cracks(case) -> list[tuple[int, int, int, int]]:
     other, or comes within the point tolerance of the case checks, e.g. one crack's end
     on another): ``(i, j, segment of crack i, segment of crack j)`` with i < j, one per
     pair. Junctions are not supported yet; relax this check where they are."""
-    tol = _Domain(case.domain_bounds(), case.wellbore()).tol
+    tol = _Domain(case.domain_bounds(), case.mesh.holes()).tol
     polylines = [np.asarray(c.points, dtype=float) for c in case.crack]
     lo = [p.min(axis=0) - tol for p in polylines]
     hi = [p.max(axis=0) + tol for p in polylines]
@@ -1010,11 +1129,13 @@ class Case(_Section):
     material: Material
     insitu: InSitu = Field(default_factory=InSitu)
     traction: tuple[Traction, ...] = ()
+    load: tuple[Load, ...] = ()
     bc: tuple[BC, ...] = ()
     crack: tuple[Crack, ...] = ()
     cavity: tuple[Cavity, ...] = ()
     fluid: Fluid | None = None
     propagation: Propagation | None = None
+    probe: tuple[Probe, ...] = ()
     solver: Solver = Field(default_factory=Solver)
     output: Output = Field(default_factory=Output)
 
@@ -1034,12 +1155,80 @@ class Case(_Section):
         """((cx, cy), radius) of the meshed wellbore hole, or None if the mesh has none."""
         return self.mesh.hole()
 
+    def holes(self) -> list[tuple[str, tuple[float, float], float]]:
+        """(boundary name, (cx, cy), radius) of every meshed hole (``Mesh.holes``)."""
+        return self.mesh.holes()
+
+    def probe_names(self) -> list[str]:
+        """The name of every ``[[probe]]``: its ``name``, else ``probe<i>``."""
+        return [p.name or f"probe{i}" for i, p in enumerate(self.probe)]
+
     def injection_point(self) -> tuple[float, float]:
         """``fluid.injection_point`` if given, else the wellbore centre, else (0, 0)."""
         if self.fluid is not None and self.fluid.injection_point is not None:
             return self.fluid.injection_point
         hole = self.wellbore()
         return hole[0] if hole is not None else (0.0, 0.0)
+
+    def _boundary_issues(self) -> list:
+        """Each [[traction]] and [[bc]] boundary is a side or a meshed hole of the mesh."""
+        issues, holes = [], [name for name, _, _ in self.holes()]
+        for name, items in (("traction", self.traction), ("bc", self.bc)):
+            for i, item in enumerate(items):
+                b = item.boundary
+                if b is None or b in SIDES or b in holes:
+                    continue
+                if b == "wellbore":
+                    msg = f"generator {self.mesh.generator!r} has no wellbore hole"
+                    if holes:
+                        msg += f" (its holes are {', '.join(map(repr, holes))})"
+                else:
+                    msg = (f"must be one of {', '.join(map(repr, (*SIDES, *holes)))} (got {_short(b)})" if holes
+                           or self.mesh.generator == "plate_with_holes" else
+                           f"must be one of {', '.join(map(repr, BOUNDARIES))} (got {_short(b)})")
+                issues.append(((name, i, "boundary"), msg))
+        return issues
+
+    def _point_issues(self, domain: _Domain) -> list:
+        """[[load]] and [[probe]] points lie in the closed domain, outside holes and cavities
+        (a probe line's ends too; its samples inside a hole or cavity are written as
+        NaN); a load is not on a crack (which side would it push?); the probe names are
+        distinct and the lines have at most MAX_PROBE_SAMPLES samples together."""
+        issues = []
+
+        def where(p):
+            if not domain.in_closed(p):
+                return f"lies outside the domain {domain.text}"
+            if domain.in_hole(p):
+                return f"lies inside {domain.hole_text(domain.hole_at(p))}"
+            k = next((k for k, c in enumerate(self.cavity) if _inside_ellipse(c, p) and not _on_ellipse(c, p)), None)
+            return None if k is None else f"lies inside cavity[{k}]"
+
+        for i, load in enumerate(self.load):
+            problem = where(load.point)
+            if problem is None:
+                tol = 1e-9 * max(domain.width, domain.height)
+                k = next((k for k, c in enumerate(self.crack) if min(
+                    _point_segment_distance(np.asarray([load.point] * (len(c.points) - 1)), np.asarray(c.points[:-1]),
+                                            np.asarray(c.points[1:]))) <= tol), None)
+                problem = None if k is None else f"lies on crack[{k}]: a force on a crack face has no side; move it off"
+            if problem:
+                issues.append((("load", i, "point"), f"point {_pt(load.point)} {problem}"))
+        for i, probe in enumerate(self.probe):
+            for loc, p in ([(("point",), probe.point)] if probe.point is not None else
+                           [(("line", j), q) for j, q in enumerate(probe.line)]):
+                problem = where(p)
+                if problem:
+                    issues.append((("probe", i) + loc, f"point {_pt(p)} {problem}"))
+        names = self.probe_names()
+        for i, name in enumerate(names):
+            if name in names[:i]:
+                issues.append((("probe", i, "name"), f"{name!r} already names probe[{names.index(name)}]"))
+        samples = sum(p.n for p in self.probe if p.line is not None)
+        if samples > MAX_PROBE_SAMPLES:
+            issues.append((("probe",), f"the probe lines have {samples} sample points in total; at most "
+                                       f"{MAX_PROBE_SAMPLES} are allowed"))
+        return issues
 
     @model_validator(mode="after")
     def _check_case(self):
@@ -1059,14 +1248,16 @@ class Case(_Section):
         elif kind == "hydraulic" and not any(c.kind == "HF" for c in self.crack):
             issues.append((("crack",), "kind = 'hydraulic' needs at least one crack "
                                        "with kind = 'HF'"))
-        domain = _Domain(self.domain_bounds(), self.wellbore())
-        hole, dom = domain.hole, domain.text
-        # Named boundaries.
-        for name, items in (("traction", self.traction), ("bc", self.bc)):
-            for i, item in enumerate(items):
-                if item.boundary == "wellbore" and hole is None:
-                    issues.append(((name, i, "boundary"),
-                                   f"generator {self.mesh.generator!r} has no wellbore hole"))
+        if kind == "hydraulic" and self.mesh.generator == "plate_with_holes":
+            issues.append((("mesh", "generator"), "'plate_with_holes' is for static and propagation cases "
+                                                  "(a fluid-driven case takes its wellbore from "
+                                                  "'plate_with_hole' or 'base_case')"))
+        if kind == "hydraulic" and self.load:
+            issues.append((("load",), "point forces are for static and propagation cases (the fluid-driven "
+                                      "model does not take them yet)"))
+        domain = _Domain(self.domain_bounds(), self.holes())
+        dom = domain.text
+        issues += self._boundary_issues()
         first: dict[str, int] = {}
         for i, t in enumerate(self.traction):
             if t.boundary in first:
@@ -1082,6 +1273,7 @@ class Case(_Section):
                                                      _on_ellipse(c, bc.point) for c in self.cavity):
                     issues.append((("bc", i, "point"), f"point {_pt(bc.point)} lies inside a "
                                                        f"hole or cavity"))
+        issues += self._point_issues(domain)
         # Cracks: inside the domain (see _crack_point_issues), not too many points, apart.
         for k, crack in enumerate(self.crack):
             issues += _crack_point_issues(domain, crack.points, ("crack", k, "points"))
@@ -1103,14 +1295,17 @@ class Case(_Section):
                                f"is not fully inside the domain {dom}: it spans "
                                f"[{_fmt(cx - ex)}, {_fmt(cx + ex)}] x [{_fmt(cy - ey)}, "
                                f"{_fmt(cy + ey)}]"))
-            if hole is not None and _overlaps_circle(cav, *hole):
+            for name, c, r in self.holes():
+                if not _overlaps_circle(cav, c, r):
+                    continue
+                what = "the wellbore" if name == "wellbore" else f"hole {name!r}"
                 if cav.radius is not None:
-                    detail = (f": centre distance {_fmt(math.dist(cav.center, hole[0]))} m must "
-                              f"exceed cavity radius {_fmt(cav.radius)} m + wellbore radius "
-                              f"{_fmt(hole[1])} m")
+                    detail = (f": centre distance {_fmt(math.dist(cav.center, c))} m must "
+                              f"exceed cavity radius {_fmt(cav.radius)} m + {'wellbore' if name == 'wellbore' else 'hole'} "
+                              f"radius {_fmt(r)} m")
                 else:
-                    detail = f" (centre {_pt(hole[0])}, radius {_fmt(hole[1])} m)"
-                issues.append((("cavity", i), f"overlaps the wellbore{detail}"))
+                    detail = f" (centre {_pt(c)}, radius {_fmt(r)} m)"
+                issues.append((("cavity", i), f"overlaps {what}{detail}"))
             for j in range(i):
                 if _overlaps(cav, self.cavity[j]):
                     issues.append((("cavity", i), f"overlaps cavity[{j}]"))
@@ -1249,7 +1444,7 @@ def _state_crack_issues(case: Case, k: int, crack) -> list:
         points = Crack.model_validate({"points": crack["points"]}).points
     except ValidationError as exc:
         return [(loc + ((p,) if p else ()), m) for p, m in _convert(exc)]
-    domain = _Domain(case.domain_bounds(), case.wellbore())
+    domain = _Domain(case.domain_bounds(), case.mesh.holes())
     issues += _crack_point_issues(domain, points, loc + ("points",))
     for key in ("tip_start", "tip_end"):
         if not isinstance(crack[key], bool):

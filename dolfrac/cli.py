@@ -192,6 +192,8 @@ def run(
             if isinstance(value, (str, int, float, bool)) or value is None:
                 table.add_row(str(key), str(value))
         _err.print(table)
+    if summary and summary.get("stop_reason"):
+        _say(f"stopped: {summary['stop_reason']}", "green")
 
 
 @app.command()

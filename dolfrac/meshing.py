@@ -18,7 +18,8 @@ if TYPE_CHECKING:
     import dolfinx.mesh
     from mpi4py import MPI
 
-GENERATORS = ("plate", "plate_with_hole", "panel", "base_case", "two_stage", "frictional_plate")
+GENERATORS = ("plate", "plate_with_hole", "plate_with_holes", "panel", "base_case", "two_stage",
+              "frictional_plate")
 DEFAULT_MAX_CELLS = 2_000_000  # case validation refuses larger meshes unless [mesh] max_cells
 
 _ROOT = 0
@@ -28,10 +29,12 @@ _ROOT = 0
 class MeshData:
     """A distributed 2D triangle mesh with its tags and domain description.
 
-    ``boundary_ids`` maps boundary names ("left", "right", "bottom", "top", "wellbore")
-    to facet tag values; ``bounds`` is (xmin, ymin, xmax, ymax); ``holes`` lists the
+    ``boundary_ids`` maps boundary names ("left", "right", "bottom", "top", "wellbore",
+    and the hole walls of ``plate_with_holes``: "hole0", ... or their given names) to
+    facet tag values; ``bounds`` is (xmin, ymin, xmax, ymax); ``holes`` lists the
     ``((cx, cy), radius)`` of meshed holes; ``info`` holds generator-specific extras
-    (e.g. ``crack_path``, ``cavity``, ``initial_fractures``, ``num_triangles``).
+    (e.g. ``crack_path``, ``cavity``, ``initial_fractures``, ``hole_names`` (in the
+    order of ``holes``), ``num_triangles``).
     """
 
     mesh: dolfinx.mesh.Mesh
@@ -109,6 +112,7 @@ _TRIANGLE = math.sqrt(3.0) / 4.0  # area of the equilateral triangle of unit sid
 GENERATOR_DEFAULTS = {
     "plate": {"center": (0.0, 0.0), "refine": None},
     "plate_with_hole": {"hole_center": (0.0, 0.0), "hole_radius": 0.1, "h_hole": None, "refine": None},
+    "plate_with_holes": {"center": (0.0, 0.0), "refine": None},
     "panel": {"h": 0.078, "h_crack": None, "crack_band": 0.3},
     "base_case": {"h": 0.2, "h_hole": 0.02, "h_path": 0.04, "path_band": 0.5, "h_cavity": 0.05,
                   "cavity_band": 0.5},
@@ -129,6 +133,13 @@ def _as_plate(generator: str, params: dict) -> tuple[float, float, float, list]:
         h_hole = min(p["h"], 2 * math.pi * r / 32) if p["h_hole"] is None else p["h_hole"]
         wall = {"wall": r, "h": h_hole, "width": 10 * r}
         return p["width"], p["height"], p["h"], [wall, *(p["refine"] or [])]
+    if generator == "plate_with_holes":
+        walls = []
+        for hole in p["holes"]:
+            r = hole["radius"]
+            h_wall = min(p["h"], 2 * math.pi * r / 32) if hole.get("h") is None else hole["h"]
+            walls.append({"wall": r, "h": h_wall, "width": 10 * r if hole.get("width") is None else hole["width"]})
+        return p["width"], p["height"], p["h"], [*walls, *(p["refine"] or [])]
     if generator == "panel":
         crack = {"segment": [[0.0, 1.5], [2.2, 1.6]], "h": p["h_crack"], "width": p["crack_band"]}
         return 3.0, 3.0, p["h"], [] if p["h_crack"] is None else [crack]

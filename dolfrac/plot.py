@@ -123,15 +123,18 @@ def plot_state(model: ElasticModel, state: State, path: Path, field: str = "syy"
 
 def plot_paths(path: Path, tip_paths: dict[str, np.ndarray], cavities=(), bounds=None,
                reference: np.ndarray | dict[str, np.ndarray] | None = None, title: str = "",
-               comm: MPI.Comm = MPI.COMM_WORLD) -> Path:
+               comm: MPI.Comm = MPI.COMM_WORLD, holes=()) -> Path:
     """Tip positions per step (line + dots) for each tip (label → (n, 2) array, m),
-    cavity outlines (``levelset.Cavity``), optional reference path(s) (dashed) and
-    axis limits ``bounds`` = (xmin, ymin, xmax, ymax) (m). Rank 0 writes."""
+    cavity outlines (``levelset.Cavity``, filled grey), meshed holes (``((cx, cy), r)``,
+    white with a dark outline), optional reference path(s) (dashed) and axis limits
+    ``bounds`` = (xmin, ymin, xmax, ymax) (m). Rank 0 writes."""
     if comm.rank != 0:
         return Path(path)
     fig, ax = plt.subplots(figsize=(7, 5))
     for cav in cavities:
         ax.add_patch(Polygon(cav.boundary_points(), closed=True, fc="0.9", ec="0.3", lw=1.0))
+    for (cx, cy), r in holes:
+        ax.add_patch(Circle((cx, cy), r, fc="white", ec="0.1", lw=1.2))
     refs = reference if isinstance(reference, dict) else {"reference": reference} if reference is not None else {}
     for (name, p), ls in zip(refs.items(), REFERENCE_STYLES):
         p = np.asarray(p, float)

@@ -6,7 +6,9 @@ with linear triangles and returns an info dict with ``bounds`` (xmin, ymin, xmax
 ``holes`` (list of ``(center, radius)`` of meshed holes) and ``num_triangles``.
 
 Physical groups: surface ``"domain"`` = 1; curves ``"left"`` = 1, ``"right"`` = 2,
-``"bottom"`` = 3, ``"top"`` = 4, ``"wellbore"`` = 5 (hole wall).
+``"bottom"`` = 3, ``"top"`` = 4, ``"wellbore"`` = 5 (hole wall); the walls of the holes
+of ``plate_with_holes`` are 6, 7, ... (``HOLE_ID0 + i``), named ``"hole<i>"`` or by
+their ``name``.
 
 Refinement specs (``refine`` lists) are dicts of either form
 ``{"segment": [[x0, y0], [x1, y1]], "h": h_fine, "width": w}`` (size ``h_fine`` on the
@@ -25,6 +27,8 @@ import gmsh
 
 DOMAIN = 1
 BOUNDARY_IDS = {"left": 1, "right": 2, "bottom": 3, "top": 4, "wellbore": 5}
+HOLE_ID0 = 6  # wall of hole i of plate_with_holes: HOLE_ID0 + i
+HOLE_KEYS = ("center", "radius", "h", "width", "name")  # of each hole of plate_with_holes
 
 
 def _positive(name, value):
@@ -158,12 +162,13 @@ def _set_size(h, fields):
     field.setAsBackgroundMesh(background)
 
 
-def _finish(surface, curves, bounds, holes):
-    """Tag physical groups, mesh in 2D and return the info dict."""
+def _finish(surface, curves, bounds, holes, ids=None):
+    """Tag physical groups (curve ids ``ids``, default ``BOUNDARY_IDS``), mesh in 2D and
+    return the info dict."""
     gmsh.model.geo.synchronize()
     gmsh.model.addPhysicalGroup(2, [surface], DOMAIN, name="domain")
     for name, tags in curves.items():
-        gmsh.model.addPhysicalGroup(1, tags, BOUNDARY_IDS[name], name=name)
+        gmsh.model.addPhysicalGroup(1, tags, (ids or BOUNDARY_IDS)[name], name=name)
     gmsh.model.mesh.generate(2)
     _, elements, _ = gmsh.model.mesh.getElements(2)
     return {"bounds": bounds, "holes": holes, "num_triangles": int(sum(map(len, elements)))}
@@ -209,6 +214,60 @@ def plate_with_hole(width, height, h, hole_center=(0.0, 0.0), hole_radius=0.1, h
     _set_size(h, fields + [_refine_field(s, h) for s in refine or []])
     curves = {name: [tag] for name, tag in sides.items()} | {"wellbore": arcs}
     return _finish(surface, curves, bounds, [((cx, cy), radius)])
+
+
+def hole_specs(holes, bounds, h):
+    """The holes of ``plate_with_holes`` as ``(name, (cx, cy), radius, h_wall, width)``;
+    ValueError naming ``holes[i]`` unless each is a table of ``HOLE_KEYS`` with a centre
+    and a radius, strictly inside ``bounds`` and apart from the others, and the names are
+    distinct and not those of the outer sides. Defaults: ``name`` ``"hole<i>"``, ``h``
+    (the wall size) min(h, 2πr/32), ``width`` (the transition back to h) 10 r."""
+    if isinstance(holes, dict) or not isinstance(holes, (list, tuple)) or not holes:
+        raise ValueError(f"holes must be a non-empty list of {{center, radius, ...}} tables, got {holes!r}")
+    out = []
+    for i, spec in enumerate(holes):
+        if not isinstance(spec, dict) or set(spec) - set(HOLE_KEYS) or not {"center", "radius"} <= set(spec):
+            raise ValueError(f"holes[{i}]: a table with center and radius (and optionally h, width, name) "
+                             f"is needed, got {spec!r}")
+        cx, cy = (float(c) for c in spec["center"])
+        r = _positive(f"holes[{i}] radius", spec["radius"])
+        h_wall = min(h, 2 * math.pi * r / 32) if spec.get("h") is None else _positive(f"holes[{i}] h", spec["h"])
+        width = 10 * r if spec.get("width") is None else _positive(f"holes[{i}] width", spec["width"])
+        name = str(spec.get("name", f"hole{i}"))
+        if name in BOUNDARY_IDS or name in [o[0] for o in out]:
+            raise ValueError(f"holes[{i}] name: {name!r} already names a boundary")
+        if not (bounds[0] < cx - r and cx + r < bounds[2] and bounds[1] < cy - r and cy + r < bounds[3]):
+            raise ValueError(f"holes[{i}]: hole ({cx}, {cy}), r={r} is not strictly inside the domain {bounds}")
+        for j, (_, (ox, oy), ro, _, _) in enumerate(out):
+            if math.hypot(cx - ox, cy - oy) <= r + ro:
+                raise ValueError(f"holes[{i}]: overlaps or touches holes[{j}]")
+        out.append((name, (cx, cy), r, h_wall, width))
+    return out
+
+
+def plate_with_holes(width, height, h, holes, center=(0.0, 0.0), refine=None):
+    """Rectangle ``width`` x ``height`` (m) centred at ``center`` with several meshed
+    circular holes: ``holes`` = [{"center": [x, y], "radius": r, "h": wall size,
+    "width": transition, "name": boundary name}, ...] (see ``hole_specs``; sizes in m).
+    The wall of hole i is the boundary ``name`` (default ``"hole<i>"``), id
+    ``HOLE_ID0 + i``; the size is ``h`` on the wall, growing linearly back to the
+    plate's ``h`` over ``width``."""
+    width, height, h = _positive("width", width), _positive("height", height), _positive("h", h)
+    bounds = _rect_bounds(width, height, center)
+    specs = hole_specs(holes, bounds, h)
+    _new_model("plate_with_holes")
+    outer, sides = _rectangle(width, height, tuple(float(c) for c in center))
+    loops, curves, fields = [outer], {name: [tag] for name, tag in sides.items()}, []
+    for name, c, r, h_wall, band in specs:
+        loop, arcs = _circle(c, r)
+        loops.append(loop)
+        curves[name] = arcs
+        fields.append(_threshold(_disk_distance(c, r), h_wall, h, band))
+    surface = gmsh.model.geo.addPlaneSurface(loops)
+    _set_size(h, fields + [_refine_field(s, h) for s in refine or []])
+    ids = BOUNDARY_IDS | {name: HOLE_ID0 + i for i, (name, *_) in enumerate(specs)}
+    return _finish(surface, curves, bounds, [(c, r) for _, c, r, _, _ in specs], ids) \
+        | {"hole_names": [name for name, *_ in specs]}
 
 
 def panel(h=0.078, h_crack=None, crack_band=0.3):

@@ -96,12 +96,15 @@ def run_case(case, out_dir: Path, restart: Path | None = None, progress: bool = 
     failed = None
     try:
         with _progress(progress and comm.rank == 0, setup.max_steps - start) as bar:
-            summary["stop_reason"] = lp.loop(setup, strategy, rec, timer, start, kinks, corrections,
-                                             on_step=lambda s, r: bar(s.step))
-        summary["status"] = "completed"
-    except SolveError as exc:
-        failed = exc
-        summary.update(status="failed", stop_reason=lp.failure(exc, rec, out_dir), residual_history=exc.history)
+            try:
+                summary["stop_reason"] = lp.loop(setup, strategy, rec, timer, start, kinks, corrections,
+                                                 on_step=lambda s, r: bar.step(s.step))
+                summary["status"] = "completed"
+            except SolveError as exc:
+                failed = exc
+                summary.update(status="failed", stop_reason=lp.failure(exc, rec, out_dir),
+                               residual_history=exc.history)
+            bar.stop(summary.get("stop_reason", ""))
     finally:
         if writer is not None:
             writer.close()
@@ -142,20 +145,32 @@ def _summarise(summary: dict, setup: Setup, strategy, rec: lp.Recorder, timer: T
 
 
 class _progress:
-    """A rich progress bar over the steps (no-op when disabled)."""
+    """A rich progress bar over the steps (no-op when disabled): ``step(n)`` after each
+    step; ``stop(reason)`` shows why the run stopped as the bar's last description
+    (the stop reason of summary.json, cut to ``REASON_WIDTH`` characters)."""
+
+    REASON_WIDTH = 100
 
     def __init__(self, enabled: bool, total: int):
         self.enabled, self.total = enabled and total > 0, total
 
     def __enter__(self):
-        if not self.enabled:
-            return lambda step: None
-        from rich.progress import Progress
+        if self.enabled:
+            from rich.progress import Progress
 
-        self.p = Progress(transient=False)
-        self.p.start()
-        task = self.p.add_task("propagation steps", total=self.total + 1)
-        return lambda step: self.p.update(task, advance=1, description=f"step {step}")
+            self.p = Progress(transient=False)
+            self.p.start()
+            self.task = self.p.add_task("propagation steps", total=self.total + 1)
+        return self
+
+    def step(self, n: int) -> None:
+        if self.enabled:
+            self.p.update(self.task, advance=1, description=f"step {n}")
+
+    def stop(self, reason: str) -> None:
+        if self.enabled and reason:
+            text = reason if len(reason) <= self.REASON_WIDTH else reason[: self.REASON_WIDTH - 1] + "…"
+            self.p.update(self.task, description=f"stopped: {text}")
 
     def __exit__(self, *exc):
         if self.enabled:
@@ -175,7 +190,7 @@ def _figures(setup: Setup, rec: lp.Recorder, out_dir: Path, case) -> None:
     if case.kind != "static":
         paths = {f"crack {k}": c.points for k, c in enumerate(setup.geometry.cracks)}
         plot.plot_paths(out_dir / "path.png", paths, setup.geometry.cavities, bounds=setup.obstacles.bounds,
-                        title=f"{case.name}: crack path")
+                        title=f"{case.name}: crack path", holes=setup.model.md.holes)
     if hydraulic and MPI.COMM_WORLD.rank == 0 and rec.step_rows:
         rows = rec.step_rows
         names = [i.name for i in rec.strategy.hm.injections]

@@ -41,8 +41,9 @@ STATE_VERSION = 2
 
 class Recorder:
     """The outputs of a run: rows kept in memory (``tip_rows``, ``step_rows``) and, with
-    an output folder, tips.csv, pressure.csv, steps/sifs_XXXX.csv, the ParaView series
-    and the restart states."""
+    an output folder, tips.csv, pressure.csv, steps/sifs_XXXX.csv, the probes of the
+    set-up (steps/probes_XXXX.csv, ``dolfrac.probes``), the ParaView series and the
+    restart states."""
 
     def __init__(self, out_dir: Path | None, setup: Setup, strategy, writer=None, comm=MPI.COMM_WORLD,
                  previous: tuple[list, list] = ([], [])):
@@ -79,6 +80,11 @@ class Recorder:
             dio.write_table(self.out / "pressure.csv", self.step_rows)
         dio.write_table(self.out / "steps" / f"sifs_{s.step:04d}.csv",
                         [{"tip": r["tip"], **rad} for r in s.sifs for rad in r["radii"]])
+        if self.setup.probes:
+            from dolfrac import probes
+
+            dio.write_table(self.out / "steps" / f"probes_{s.step:04d}.csv",
+                            probes.sample(self.setup.model, s.state, self.setup.probes, s.step))
         if self.writer is not None:
             self.writer.write(s.state, s.step, st.time(s))
         timer.add("output", time.perf_counter() - t0)

@@ -1,5 +1,7 @@
-"""From a validated case to the objects of a run: mesh, elastic model, geometry,
-obstacles, and (fluid-driven) the hydraulic model with its injection points."""
+"""From a validated case to the objects of a run: mesh, elastic model (its loads:
+tractions and pressures on any boundary, meshed holes' walls included, and point
+forces; its constraints), geometry, obstacles, probes, and (fluid-driven) the
+hydraulic model with its injection points."""
 
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ from mpi4py import MPI
 from dolfrac import meshing, xfem
 from dolfrac.forms.elasticity import Loads, Material
 from dolfrac.models.elastic import Constraint, ElasticModel
+from dolfrac.probes import Probe
 from dolfrac.propagation import advance as adv
 from dolfrac.xfem.geometry import Cavity, Crack
 
@@ -39,13 +42,15 @@ class Timer:
 @dataclass
 class Setup:
     """Everything a run needs, built from a case (or in code): the elastic model, the
-    geometry it starts from, what stops a tip, the tip increment (m) and the step limit."""
+    geometry it starts from, what stops a tip, the tip increment (m), the step limit
+    and the probes written at every step (``dolfrac.probes.Probe``)."""
 
     model: ElasticModel
     geometry: xfem.Geometry
     obstacles: adv.Obstacles
     increment: float = 0.0
     max_steps: int = 0
+    probes: tuple = ()
 
 
 def _inside(p, bounds, holes, tol=1e-12) -> bool:
@@ -73,8 +78,10 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None) -> Setup:
     sxx, syy = (s.sigma_H, s.sigma_h) if s.sigma_H_direction == "x" else (s.sigma_h, s.sigma_H)
     loads = Loads(insitu=-np.diag([sxx, syy]) if (sxx or syy) else None,
                   insitu_boundaries=tuple(ids[b] for b in BOUNDARY_NAMES if b in ids),
-                  tractions={ids[t.boundary]: tuple(t.value) for t in case.traction},
-                  pressures={k: c.pressure for k, c in enumerate(case.crack) if c.kind == "HF" and c.pressure})
+                  tractions={ids[t.boundary]: tuple(t.value) for t in case.traction if t.value is not None},
+                  pressures={k: c.pressure for k, c in enumerate(case.crack) if c.kind == "HF" and c.pressure},
+                  boundary_pressures={ids[t.boundary]: t.pressure for t in case.traction if t.pressure is not None},
+                  point_forces=tuple((tuple(f.point), tuple(f.force)) for f in case.load))
     comps = {"fixed": (0, 1), "roller_x": (0,), "roller_y": (1,), "point_fixed": (0, 1),
              "point_roller_x": (0,), "point_roller_y": (1,)}
     cons = [Constraint(comps[b.type], boundary=ids[b.boundary] if b.boundary else None,
@@ -92,7 +99,8 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None) -> Setup:
     obstacles = adv.Obstacles(md.bounds, list(md.holes), cavities)
     p = case.propagation
     return Setup(model, xfem.Geometry(cracks, cavities), obstacles,
-                 p.increment if p else 0.0, p.max_steps if (p and case.kind != "static") else 0)
+                 p.increment if p else 0.0, p.max_steps if (p and case.kind != "static") else 0,
+                 Probe.from_case(case))
 
 
 def hydraulic_model(case, setup: Setup):

@@ -3,11 +3,13 @@
 Quasi-static equilibrium, Eq. (2), in weak form, Eq. (5) (total stress, tension
 positive):
 
-    ∫_Ω σ(ε(u)) : ε(δu) dΩ − ∫_Γt t·δu dΓ − ∫_ΓHF p w(δu) dΓ = 0,
+    ∫_Ω σ(ε(u)) : ε(δu) dΩ − ∫_Γt t·δu dΓ − ∫_ΓHF p w(δu) dΓ − Σ_j F_j·δu(x_j) = 0,
 
 with w(δu) = [[δu]]·n the opening of the crack faces. The outer boundaries carry the
 in-situ traction t = σ0·n (σ0 = −diag(σH, σh) in the frame of the in-situ stresses)
-and/or given tractions.
+and/or given tractions; any boundary (a hole's wall too) may carry a pressure p_b,
+the traction t = −p_b n. The point forces F_j (N/m) at x_j are not a form: they are
+nodal forces of the basis at x_j (``models.elastic.ElasticModel.point_source``).
 
 The constitutive law is a plain function ``sigma(eps) -> stress`` built by
 ``linear_elastic``: pass any other UFL function of ε (the same on the background and
@@ -66,13 +68,17 @@ class Loads:
     ``insitu``: in-situ stress tensor (2×2, tension positive) whose traction σ0·n is
     applied on the boundaries ``insitu_boundaries`` (ids); ``tractions``: boundary id
     → traction vector; ``pressures``: crack index → the fluid pressure on the faces of
-    that HF (static cases).
+    that HF (static cases); ``boundary_pressures``: boundary id → pressure p (Pa), the
+    traction −p n (n the outward normal of the rock: on a hole's wall, an internal
+    pressure); ``point_forces``: ((x, y) m, (fx, fy) N/m) pairs.
     """
 
     insitu: np.ndarray | None = None
     insitu_boundaries: tuple[int, ...] = ()
     tractions: dict[int, tuple[float, float]] = field(default_factory=dict)
     pressures: dict[int, float] = field(default_factory=dict)
+    boundary_pressures: dict[int, float] = field(default_factory=dict)
+    point_forces: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = ()
 
 
 def epsilon(u):
@@ -103,19 +109,23 @@ class LoadConstants:
     insitu: fem.Constant
     tractions: dict[int, fem.Constant]
     pressures: dict[int, fem.Constant]
+    boundary_pressures: dict[int, fem.Constant] = field(default_factory=dict)
 
     @classmethod
     def create(cls, msh, loads: Loads, boundary_ids) -> LoadConstants:
         s0 = np.zeros((2, 2)) if loads.insitu is None else np.asarray(loads.insitu, float)
         t = {b: fem.Constant(msh, np.asarray(loads.tractions.get(b, (0.0, 0.0)), dtype=float))
              for b in boundary_ids}
-        return cls(fem.Constant(msh, s0), t, {k: fem.Constant(msh, float(p)) for k, p in loads.pressures.items()})
+        return cls(fem.Constant(msh, s0), t, {k: fem.Constant(msh, float(p)) for k, p in loads.pressures.items()},
+                   {b: fem.Constant(msh, float(p)) for b, p in loads.boundary_pressures.items()})
 
 
 def boundary_work(v, ds, lc: LoadConstants, loads: Loads, n):
-    """External work ∫ t·v ds of the in-situ and given tractions."""
+    """External work ∫ t·v ds of the in-situ and given tractions and of the boundary
+    pressures (t = −p n)."""
     terms = [ufl.dot(ufl.dot(lc.insitu, n), v) * ds(b) for b in loads.insitu_boundaries]
     terms += [ufl.dot(lc.tractions[b], v) * ds(b) for b in loads.tractions]
+    terms += [-lc.boundary_pressures[b] * ufl.dot(n, v) * ds(b) for b in loads.boundary_pressures]
     return sum(terms[1:], terms[0]) if terms else None
 
 

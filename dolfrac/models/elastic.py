@@ -18,6 +18,7 @@ import numpy as np
 import ufl
 from dolfinx import fem
 from mpi4py import MPI
+from petsc4py import PETSc
 
 from dolfrac import solver as slv
 from dolfrac.forms import elasticity as el
@@ -132,10 +133,46 @@ class ElasticModel:
                                                   face_terms(es, w, ufl.TestFunction(es.W), el.cut_measures(es)[2]))
         problem = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, petsc_options_prefix=self.prefix, F_faces=F_faces,
                                       constraints=slv.Constraints(pinned), petsc_options=self.petsc_options,
-                                      linear=face_terms is None)
+                                      linear=face_terms is None, source=self.point_source(es))
         t["forms+assembly"] = time.perf_counter() - t0
         problem.solve()
         return State(es, u_bg, w, problem, self.sigma_bg, sigma_cut, t)
+
+    def point_source(self, es: EnrichedSpace) -> PETSc.Vec | None:
+        """The point forces of ``loads.point_forces`` as the source s of ``EnrichedProblem``
+        (None without any): s = −Pᵀ f with f the nodal forces on the stacked rows, the
+        work F·δu(x_p) of each force F (N/m) at x_p through the displacement basis there:
+        f_(I,k) = N_I(x_p) F_k on the background P1 rows in a standard-region cell (exact
+        for P1), and on the cut-mesh rows of the sub-cell holding x_p in the cut region,
+        N_j(x_p) F_k on the standard field and N_j(x_p) F_e(x_p) F_k on each enriched
+        field e (Eq. (7), the field the forms integrate), so that the enriched dofs of
+        nodes near the point get their share. Each force is taken by one rank."""
+        forces = self.loads.point_forces
+        if not forces:
+            return None
+        comm = es.comm
+        x = np.array([p for p, _ in forces], float)
+        F = np.array([f for _, f in forces], float)
+        rows, weights, found = _point_rows(es, x)
+        mine = np.where(found, comm.rank, comm.size).astype(np.int32)
+        owner = np.empty_like(mine)
+        comm.Allreduce(mine, owner, op=MPI.MIN)
+        missing = np.nonzero(owner == comm.size)[0]
+        if len(missing):
+            i = int(missing[0])
+            raise ValueError(f"load[{i}].point: {x[i].tolist()} lies in no solid cell of the mesh "
+                             "(inside a hole or cavity, or off the mesh)")
+        f = es.P.createVecLeft()
+        f.zeroEntries()
+        for i in np.nonzero(owner == comm.rank)[0]:
+            for k in range(2):
+                f.setValues(rows[i][k].astype(PETSc.IntType), weights[i] * F[i, k], addv=PETSc.InsertMode.ADD_VALUES)
+        f.assemble()
+        s = es.P.createVecRight()
+        es.P.multTranspose(f, s)
+        s.scale(-1.0)
+        f.destroy()
+        return s
 
     def with_face_terms(self, F_bg, u_bg, F_cut, w, F_faces):
         """(F_cut, F_faces) for ``EnrichedProblem``: the nonlinear face terms kept
@@ -184,7 +221,75 @@ class ElasticModel:
         d += [p[0] - x0, x1 - p[0], p[1] - y0, y1 - p[1]]
         for (cx, cy), r in self.md.holes:
             d.append(np.hypot(p[0] - cx, p[1] - cy) - r)
+        for q, _ in self.loads.point_forces:  # the domain integral assumes no force inside the disk
+            d.append(np.hypot(p[0] - q[0], p[1] - q[1]))
         return float(min(d))
+
+
+OFF_WALL = 0.02  # how far (barycentric) a point force may lie off the cell that takes it
+
+
+def _point_rows(es: EnrichedSpace, x: np.ndarray):
+    """Where the displacement at points x (n, 2) comes from on this rank: for each point,
+    (rows, weights) with rows[k] the global stacked-row indices (P's rows: background V
+    | cut W) of component k and weights their basis values at the point (the same for
+    both components), and whether this rank's cells hold it (``point_source``). In a
+    cut cell the sub-cell holding the point is used. A point on a curved wall lies a
+    little off the straight sides that stand for it (a meshed hole's wall between its
+    nodes, a cavity's chords): it goes to the nearest cell or sub-cell, its basis
+    extrapolated, if its barycentric coordinates there are ≥ −``OFF_WALL``."""
+    from dolfinx import geometry
+
+    bg, n = es.bg, len(x)
+    x3 = np.column_stack([x, np.zeros(n)])
+    tree = geometry.bb_tree(bg.mesh, 2, entities=np.arange(bg.n_owned, dtype=np.int32))
+    coll = geometry.compute_colliding_cells(bg.mesh, geometry.compute_collisions_points(tree, x3), x3)
+    in_region = np.zeros(bg.n_owned, dtype=bool)
+    in_region[es.imesh.region] = True
+    row_u, row_w = es.rows.indices("u"), es.rows.indices("cut")
+    bsW = es.W.dofmap.index_map_bs
+    cm = es.cmesh
+    CX = cm.geometry.x[:, :2][cm.geometry.dofmaps[0]]
+    rows, weights, found = [None] * n, [None] * n, np.zeros(n, dtype=bool)
+    centroid = bg.cells_x().mean(axis=1)
+    solid = np.nonzero(~es.cls.inside[: bg.n_owned])[0]
+    for i in range(n):
+        cand = [int(c) for c in coll.links(i) if not es.cls.inside[c]]
+        if not cand and len(solid):  # off a curved wall: the nearest solid cells
+            near = solid[np.argsort(np.linalg.norm(centroid[solid] - x[i], axis=1))[:6]]
+            lam = cut.barycentric(bg.cells_x(near), np.broadcast_to(x[i], (len(near), 1, 2)).copy())[:, 0]
+            cand = [int(near[np.argmax(lam.min(axis=1))])] if lam.min(axis=1).max() >= -OFF_WALL else []
+        if not cand:
+            continue
+        c = cand[0]
+        if not in_region[c]:
+            lam = cut.barycentric(bg.cells_x(np.array([c])), x[i][None, None])[0, 0]
+            nodes = bg.cell_nodes[c]
+            rows[i] = [row_u[2 * nodes + k] for k in range(2)]
+            weights[i] = lam
+            found[i] = True
+            continue
+        subs = np.nonzero(es.parent == c)[0]
+        if not len(subs):
+            continue
+        lam = cut.barycentric(CX[subs], np.broadcast_to(x[i], (len(subs), 1, 2)).copy())[:, 0]
+        best = int(np.argmax(lam.min(axis=1)))
+        if lam[best].min() < -OFF_WALL:
+            continue
+        sub, lam = subs[best], lam[best]
+        fields = [(0, lam)]
+        for si, s in enumerate(es.slots):
+            ii = es.cell_instance[sub, si]
+            if ii < 0:
+                continue
+            at = CX[sub].mean(axis=0)[None] if s.kind.constant_per_cell else x[i][None]
+            Fv = s.kind.values(es.ctx, s.instances[ii], at)[0]
+            fields += [(fld, lam * Fv[li]) for li, fld in enumerate(s.fields)]
+        dofs = es.W.dofmap.list[sub]
+        rows[i] = [np.concatenate([row_w[dofs * bsW + 2 * fld + k] for fld, _ in fields]) for k in range(2)]
+        weights[i] = np.concatenate([wgt for _, wgt in fields])
+        found[i] = True
+    return rows, weights, found
 
 
 def law_stress(law: Callable, msh, cells: np.ndarray, grad: np.ndarray) -> np.ndarray:
