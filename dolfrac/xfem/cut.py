@@ -159,9 +159,15 @@ def _cavity_chords(polys: list[np.ndarray], cav: Cavity, tol: float, depth: int 
     """Split polygons by the chord through their two boundary crossings; a polygon
     crossed more than twice is fan-split and bisected (up to ``depth`` times)."""
     out = []
-    for P in polys:
-        Q = np.roll(P, -1, axis=0)
-        t = cav.edge_intersections(P, Q)
+    if not polys:
+        return out
+    # the crossings of every polygon's edges at once (one call: per polygon it was most
+    # of a cavity-cut cell's subdivision)
+    P_all = np.concatenate(polys)
+    t_all = cav.edge_intersections(P_all, np.concatenate([np.concatenate([P[1:], P[:1]]) for P in polys]))
+    ends = np.cumsum([len(P) for P in polys])
+    for P, t, end in zip(polys, np.split(t_all, ends[:-1]), ends):
+        Q = np.concatenate([P[1:], P[:1]])
         i, j = np.nonzero(np.isfinite(t))
         pts = P[i] + t[i, j, None] * (Q[i] - P[i])
         if len(pts) == 2 and np.linalg.norm(pts[1] - pts[0]) > tol:
@@ -213,7 +219,9 @@ def subdivide_cell(tri: np.ndarray, lines: list[tuple[np.ndarray, float]], tips:
         polys = _split_all(polys, t, t @ T, tol)
     for cav in cavities:
         polys = _cavity_chords(polys, cav, tol)
-        polys = [P for P in polys if cav.levelset(P.mean(axis=0)[None])[0] > 0.0]
+        if polys:
+            solid = cav.levelset(np.array([P.mean(axis=0) for P in polys])) > 0.0
+            polys = [P for P, keep in zip(polys, solid) if keep]
     out = []
     for P in polys:
         apex = 0
@@ -250,16 +258,27 @@ class CavityCache:
     def key(cav: Cavity) -> tuple:
         return (*cav.center.tolist(), cav.A, cav.B, cav.angle)
 
+    @staticmethod
+    def subcell_key(cell: int, opts: CutOptions, cavities) -> tuple:
+        """The key of the sub-cells of ``cell`` cut by ``cavities`` alone with ``opts``."""
+        return (int(cell), opts.tip_levels, opts.tip_grading, opts.cavity_levels,
+                *(CavityCache.key(cav) for cav in cavities))
 
-def _cavity_masks(cells_x, centroid, diam, cav: Cavity):
+
+def _cavity_masks(cells_x, centroid, diam, cav: Cavity, cache: CavityCache | None = None):
+    """(cut, inside, solid area) of every cell for one cavity; the sub-cells of the cut
+    cells (default ``CutOptions``) are kept in ``cache`` for ``build_subcells``."""
     chi_c = cav.levelset(centroid)
     near = np.abs(chi_c) <= diam
     cut = np.zeros(len(cells_x), dtype=bool)
     for c in np.nonzero(near)[0]:
         cut[c] = _touches(cav, cells_x[c])
     solid = np.abs(triangle_area(cells_x))
+    opts = CutOptions()
     for c in np.nonzero(cut)[0]:
-        sub = subdivide_cell(cells_x[c], [], [], [cav], CutOptions())
+        sub = subdivide_cell(cells_x[c], [], [], [cav], opts)
+        if cache is not None:
+            cache.subcells[CavityCache.subcell_key(c, opts, [cav])] = sub
         solid[c] = np.abs(triangle_area(sub)).sum() if len(sub) else 0.0
     return cut, (chi_c < 0) & ~cut, solid
 
@@ -282,7 +301,7 @@ def classify(cells_x: np.ndarray, cracks: list[Crack], cavities: list[Cavity], t
     for cav in cavities:
         key = CavityCache.key(cav)
         if cache is None or key not in cache.masks:
-            res = _cavity_masks(cells_x, centroid, diam, cav)
+            res = _cavity_masks(cells_x, centroid, diam, cav, cache)
             if cache is not None:
                 cache.masks[key] = res
         cut, ins, sol = cache.masks[key] if cache is not None else res
@@ -388,7 +407,7 @@ def build_subcells(cells_x: np.ndarray, region: np.ndarray, cls: CellClassificat
         tps = tip_by_cell.get(int(c), [])
         spl = split_by_cell.get(int(c), [])
         if cavs and not (lines or tps or spl) and cache is not None:
-            key = (int(c), *(CavityCache.key(cav) for cav in cavs))
+            key = CavityCache.subcell_key(c, opts, cavs)
             if key not in cache.subcells:
                 cache.subcells[key] = subdivide_cell(cells_x[c], [], [], cavs, opts)
             sub = cache.subcells[key]
