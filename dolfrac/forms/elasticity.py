@@ -146,7 +146,9 @@ def residuals(es, u_bg, w, sigma_bg: Callable, sigma_cut: Callable, loads: Loads
                         metadata={"quadrature_degree": 2})
     ds_bg = ufl.Measure("ds", domain=bg.mesh, subdomain_data=es.imesh.std_facet_tags,
                         metadata={"quadrature_degree": 2})
-    F_bg = ufl.inner(sigma_bg(epsilon(u_bg)), epsilon(v_bg)) * dx_bg(kinds.STD_REGION)
+    energy_bg = ufl.inner(sigma_bg(epsilon(u_bg)), epsilon(v_bg))
+    # the parents cut by cavities alone, weighted by their solid fraction (``EnrichedSpace._solid_parents``)
+    F_bg = energy_bg * dx_bg(kinds.STD_REGION) + es.solid_fraction * energy_bg * dx_bg(kinds.CUT_STD)
     ext = boundary_work(v_bg, ds_bg, lc_bg, loads, ufl.FacetNormal(bg.mesh))
     if ext is not None:
         F_bg = F_bg - ext
@@ -155,7 +157,7 @@ def residuals(es, u_bg, w, sigma_bg: Callable, sigma_cut: Callable, loads: Loads
     dx, ds, dS = cut_measures(es)
     F_cut = sum(ufl.inner(sigma_cut(ufl.sym(fields.displacement_gradient(es, w, G))),
                           ufl.sym(fields.displacement_gradient(es, z, G))) * dx(tag, degree=deg)
-                for tag, deg, G in fields.cell_integrals(es))
+                for tag, deg, G in fields.cell_integrals(es) if G is not None)
     n = ufl.FacetNormal(es.cmesh)
     ext = boundary_work(fields.facet_displacement(es, z, None, boundary=True), ds, lc_cut, loads, n)
     if ext is not None:

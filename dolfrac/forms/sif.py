@@ -171,15 +171,22 @@ class SIFEvaluator:
             s0 * crack.signed_distance(cent) > 0, 1.0, -1.0)
         self.side.x.scatter_forward()
         fI, fJ = self._bg("I_bg", cells), self._bg("J_bg", cells)
+        # the coefficients (fields, enrichment values, sides) are the same for every radius
+        # and mode: packed once (packing them at each of the 18 assemblies was a third of it)
+        packed = {id(f): fem.pack_coefficients(f) for f in (fI, fJ, self.I_cut, self.J_cut)}
+
+        def integral(f):
+            return fem.assemble_scalar(f, coeffs=packed[id(f)])
+
         rows = []
         for R in radii:
             out = {"R": R}
             for name, mode in (("KI", (1.0, 0.0)), ("KII", (0.0, 1.0))):
                 for c in (self.cb, self.cc):
                     c.set(tip.position, tip.direction, R, mode)
-                val = fem.assemble_scalar(fI) + fem.assemble_scalar(self.I_cut)
+                val = integral(fI) + integral(self.I_cut)
                 out[name] = comm.allreduce(val, op=MPI.SUM) * self.mat.E_prime / 2
-            J = fem.assemble_scalar(fJ) + fem.assemble_scalar(self.J_cut)
+            J = integral(fJ) + integral(self.J_cut)
             out["J"] = comm.allreduce(J, op=MPI.SUM)
             out["J_from_K"] = (out["KI"] ** 2 + out["KII"] ** 2) / self.mat.E_prime
             rows.append(out)

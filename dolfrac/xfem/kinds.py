@@ -30,7 +30,8 @@ from dolfrac.xfem.layout import node_sum
 STD_REGION = 1
 CUT_PLAIN = 1  # cut-mesh cells without branch functions (degree-2 quadrature)
 CUT_TIP = 2  # cut-mesh cells where a branch function lives (high degree)
-CUT_STD = 3  # cut-mesh cells of a parent without enriched nodes (only a cavity cuts it): u = u_std
+CUT_STD = 3  # cut-mesh cells of a parent without enriched nodes (only a cavity cuts it): u = u_std;
+#             on the background, the tag of those parents (integrated with their solid fraction)
 FACE_TAG = 100  # the faces of crack k are tagged face_tag(k) = FACE_TAG + k
 
 

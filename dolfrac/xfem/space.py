@@ -33,7 +33,7 @@ from scipy import sparse
 from dolfrac.xfem import cut, intmesh
 from dolfrac.xfem.background import Background
 from dolfrac.xfem.geometry import Geometry
-from dolfrac.xfem.kinds import CUT_PLAIN, CUT_STD, CUT_TIP, REGISTRY, NodeContext, face_tag
+from dolfrac.xfem.kinds import CUT_PLAIN, CUT_STD, CUT_TIP, REGISTRY, STD_REGION, NodeContext, face_tag
 from dolfrac.xfem.layout import BlockLayout, node_forward
 
 
@@ -305,8 +305,9 @@ class EnrichedSpace:
         cells where a branch function lives (tag CUT_TIP), degree 2 elsewhere
         (CUT_PLAIN: H and P are constant per sub-cell, P1 gradients constant). The
         sub-cells of parents without enriched nodes (CUT_STD: cut by a cavity only)
-        have no G: their kernel is plain P1 elasticity (most sub-cells of a cavity's
-        boundary; the full kernel over them was 80 % of the cut-mesh assembly)."""
+        have no G: u = u_std there (most sub-cells of a cavity's boundary; the full
+        kernel over them was 80 % of the cut-mesh assembly), and the elasticity of
+        their parents is integrated on the background (``_solid_parents``)."""
         cm = self.cmesh
         nf = self.n_fields
         nd = max(self.n_data, 1)
@@ -337,6 +338,7 @@ class EnrichedSpace:
         enriched = (self.cell_instance >= 0).any(axis=1)
         tags = np.where(tip, CUT_TIP, np.where(enriched, CUT_PLAIN, CUT_STD)).astype(np.int32)
         self.cut_cell_tags = dmesh.meshtags(cm, 2, np.arange(ncell, dtype=np.int32), tags)
+        self._solid_parents(tags, vx)
         ne = max(nf - 1, 1)
         self.G: dict[int, fem.Function] = {}
         self.quadrature = {CUT_PLAIN: 2, CUT_TIP: self.quadrature_degree, CUT_STD: 2}
@@ -363,6 +365,27 @@ class EnrichedSpace:
                     vals[loc, :, e0:e0 + nfun, 1:] = s.kind.gradients(self.ctx, inst, xx).reshape(-1, nq, nfun, 2)
             G.x.array.reshape(-1, 3 * ne)[Q.dofmap.list[sel].ravel()] = vals.reshape(-1, 3 * ne)
             self.G[tag] = G
+
+    def _solid_parents(self, tags: np.ndarray, vx: np.ndarray) -> None:
+        """The parents of the CUT_STD sub-cells (cut by cavities alone: no enriched node,
+        so u is P1 over the whole parent and ε constant) are integrated on the
+        background mesh, weighted by their solid fraction χ = Σ|sub-cells|/|parent|
+        (exact for any law σ(ε): the integrand is constant over the parent). They are
+        tagged CUT_STD in ``imesh.std_cell_tags``; ``solid_fraction`` is χ (DG0 on the
+        background). The sub-cells stay on the cut mesh for outputs and SIF domains."""
+        bg = self.bg
+        par = self.parent[tags == CUT_STD]
+        cells = np.unique(par)
+        area = np.bincount(par, np.abs(cut.triangle_area(vx[tags == CUT_STD])), minlength=bg.n_owned)
+        D = fem.functionspace(bg.mesh, ("DG", 0))
+        self.solid_fraction = fem.Function(D, name="solid_fraction")
+        self.solid_fraction.x.array[D.dofmap.list[cells, 0]] = area[cells] / self.cls.area[cells]
+        self.solid_fraction.x.scatter_forward()
+        std = self.imesh.std_cells
+        idx = np.concatenate([std, cells]).astype(np.int32)
+        val = np.concatenate([np.full(len(std), STD_REGION), np.full(len(cells), CUT_STD)]).astype(np.int32)
+        order = np.argsort(idx)
+        self.imesh.std_cell_tags = dmesh.meshtags(bg.mesh, 2, idx[order], val[order])
 
     # -- prolongation -------------------------------------------------------------
     def _build_P(self):
