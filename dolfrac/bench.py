@@ -328,7 +328,7 @@ def table(rows: list[dict]):
 
 def run(sizes=(5000, 20000, 80000), propagation: bool = False, hydraulic: bool = False,
         json_path: Path | str | None = None, comm=MPI.COMM_WORLD, cold_jit: bool = True,
-        repeat: int = 2, warmup: bool = True, quiet: bool = False) -> dict:
+        repeat: int = 2, warmup: bool = True, quiet: bool = False, voids: bool = False) -> dict:
     """Run the static benchmark at each size (about that many cells); print the table
     (rank 0, stderr) and write the JSON document to ``json_path``; return it.
 
@@ -337,7 +337,9 @@ def run(sizes=(5000, 20000, 80000), propagation: bool = False, hydraulic: bool =
     ``cold_jit``: measure form creation with an empty FFCx cache at the first size (it
     compiles every kernel: about a minute or more). ``repeat``: KSP solves timed per
     size (best kept). ``propagation``/``hydraulic``: instead, time propagation steps
-    (``run_steps``)."""
+    (``run_steps``); ``voids``: instead, the cost of the void dofs (``run_voids``)."""
+    if voids:
+        return run_voids(json_path, comm, quiet)
     if propagation or hydraulic:
         return run_steps(propagation, hydraulic, json_path, comm, quiet)
     from rich.console import Console
@@ -470,6 +472,112 @@ def run_steps(propagation: bool, hydraulic: bool, json_path=None, comm=MPI.COMM_
                         f"{r.get('dt_search_per_step_s', 0.0):.3f}", f"{r.get('newton_per_step', 0.0):.1f}",
                         f"{r['peak_rss_MiB']:.0f}")
         Console(stderr=True).print(tab)
+        if json_path is not None:
+            Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+            Path(json_path).write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+# -- void dofs ---------------------------------------------------------------------------
+
+# Three circular level-set voids of radius 0.5 m in a 3 m square (centred at the origin);
+# the dofs of the nodes inside them have no stiffness and are held (``EnrichedProblem``).
+VOIDS = (((-0.8, 0.6), 0.5), ((0.8, 0.6), 0.5), ((0.0, -0.7), 0.5))
+# mesh size inside the voids (m) for about 4k, 17k, 36k and 70k held dofs; 0.06 m outside
+VOID_SIZES = (0.0327, 0.0156, 0.0107, 0.00765)
+VOID_PHASES = ("classify+node sets", "cut+integration mesh", "P", "forms", "assembly", "PtAP", "constraints",
+               "residual", "linear solve")
+VOID_STEP_TARGET = 1.0  # s per step of the quasi-static run at ≈30k cells (issue 16, item 7)
+
+
+def void_case(h_void: float | None = None, crack: bool = False, steps: int = 0) -> dict:
+    """The voids benchmark case (a dict for ``case.parse_case``): the 3 m square under 5 kPa
+    on top, bottom fixed, the three ``VOIDS``. With ``h_void`` the mesh is 0.06 m outside and
+    ``h_void`` inside the voids (a disk 0.1 m inside each wall, back to 0.06 m at the
+    wall): a static case whose held dofs grow as h_void⁻². Without it, the quasi-static
+    run: a uniform 0.0265 m mesh (≈30k cells), an edge crack from the left edge at
+    y = 0.1 m, ``steps`` steps of 0.06 m."""
+    params = {"width": 3.0, "height": 3.0, "h": 0.06 if h_void else 0.0265}
+    if h_void:
+        params["refine"] = [{"disk": [list(c), r - 0.1], "h": h_void, "width": 0.1} for c, r in VOIDS]
+    case = {"case": {"name": "bench_voids", "kind": "propagation" if crack else "static"},
+            "mesh": {"generator": "plate", "params": params},
+            "material": {"E_GPa": 30.0, "nu": 0.2, "K_IC_MPa_sqrtm": 1.0, "plane": "stress"},
+            "traction": [{"boundary": "top", "value": [0.0, 5000.0]}],
+            "bc": [{"boundary": "bottom", "type": "fixed"}],
+            "cavity": [{"center": list(c), "radius": r} for c, r in VOIDS],
+            "output": {"xdmf": False, "figure": False}}
+    if crack:
+        case["crack"] = [{"points": [[-1.55, 0.1], [-0.6, 0.1]]}]
+        case["propagation"] = {"increment": 0.06, "max_steps": steps}
+    return case
+
+
+def measure_voids(h_void: float, comm=MPI.COMM_WORLD) -> dict:
+    """One static solve of ``void_case(h_void)``: held dofs, the phases of the solve (s,
+    max over ranks; ``constraints`` is holding the held dofs in K) and its wall time."""
+    from dolfrac import driver
+    from dolfrac.case import parse_case
+
+    setup = driver.build(parse_case(void_case(h_void)), comm)
+    comm.Barrier()
+    t0 = time.perf_counter()
+    state = setup.model.solve(setup.geometry)
+    wall = _max(comm, time.perf_counter() - t0)
+    es, pb = state.es, state.problem
+    t = {**es.timings, **pb.timings}
+    row = {"h_void": h_void, "cells": int(setup.model.md.mesh.topology.index_map(2).size_global),
+           "held_dofs": int(comm.allreduce(len(pb.constraints.dofs), op=MPI.SUM)),
+           "void_dofs": int(comm.allreduce(len(es.void_dofs()), op=MPI.SUM)),
+           "dofs": int(es.columns.size_global), "solve_s": wall,
+           "times": {k: _max(comm, t.get(k, 0.0)) for k in VOID_PHASES}}
+    pb.destroy()
+    return row
+
+
+def run_voids(json_path=None, comm=MPI.COMM_WORLD, quiet: bool = False, steps: int = 6) -> dict:
+    """The void dofs' cost: static solves with about 4k, 17k, 36k and 70k held dofs
+    (``VOID_SIZES``; a holding that reallocated K per held dof grew quadratically), and a
+    quasi-static run with the three voids at ≈30k cells, per step by phase (target
+    ``VOID_STEP_TARGET``). A warm-up solve at the first size fills the FFCx cache."""
+    import tempfile
+
+    from dolfrac import driver
+    from dolfrac.case import parse_case
+
+    measure_voids(VOID_SIZES[0], comm)  # warm-up (not reported)
+    static = [measure_voids(h, comm) for h in VOID_SIZES]
+    case = parse_case(void_case(crack=True, steps=steps))
+    with tempfile.TemporaryDirectory() as tmp:
+        driver.run_case(case.model_copy(update={"propagation": case.propagation.model_copy(
+            update={"max_steps": 1})}), Path(comm.bcast(tmp, root=0)), progress=False)  # warm-up
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        s = driver.run_case(case, Path(comm.bcast(tmp, root=0)), progress=False)
+        wall = time.perf_counter() - t0
+    n = s["steps"] + 1
+    ph = s["wall_time_s"]
+    run = {"cells": s["cells"], "steps": s["steps"], "solves": n, "wall_s": wall,
+           "per_step_s": (wall - ph.get("meshing", 0.0)) / n, "target_s": VOID_STEP_TARGET,
+           "per_step_phases_s": {k: ph.get(k, 0.0) / n for k in (*VOID_PHASES, "SIF", "output", "advance")},
+           "stop_reason": s["stop_reason"]}
+    run["target_met"] = bool(run["per_step_s"] <= VOID_STEP_TARGET)
+    out = {"ranks": comm.size, "static": static, "quasi_static": run}
+    if comm.rank == 0 and not quiet:
+        from rich.console import Console
+        from rich.table import Table
+
+        tab = Table(title="dolfrac bench --voids: static solves with three voids, wall time (s)")
+        for col in ("cells", "held dofs", "solve", *VOID_PHASES):
+            tab.add_column(col, justify="right")
+        for r in static:
+            tab.add_row(str(r["cells"]), str(r["held_dofs"]), f"{r['solve_s']:.3f}",
+                        *(f"{r['times'][k]:.3f}" for k in VOID_PHASES))
+        console = Console(stderr=True)
+        console.print(tab)
+        console.print(f"quasi-static, {run['cells']} cells, {run['solves']} solves: {run['per_step_s']:.2f} s per "
+                      f"step (target {VOID_STEP_TARGET:g} s), meshing excluded; per step: "
+                      + ", ".join(f"{k} {v:.3f}" for k, v in run["per_step_phases_s"].items()), markup=False)
         if json_path is not None:
             Path(json_path).parent.mkdir(parents=True, exist_ok=True)
             Path(json_path).write_text(json.dumps(out, indent=2) + "\n")

@@ -279,14 +279,18 @@ def bench(
         "--propagation", help="Also benchmark propagation steps.")] = False,
     hydraulic: Annotated[bool, typer.Option(
         "--hydraulic", help="Also benchmark fluid-driven (hydraulic) steps.")] = False,
+    voids: Annotated[bool, typer.Option(
+        "--voids", help="Instead, the cost of the void dofs: static solves with 4k-70k held dofs and a "
+                        "quasi-static run with three voids at 30k cells, per step by phase.")] = False,
     json_path: Annotated[Optional[Path], typer.Option(
         "--json", metavar="FILE", help="Write the timings to FILE as JSON.")] = None,
 ):
     """Benchmark dolfrac at several problem sizes (see dolfrac.bench)."""
     sizes_list = _parse_sizes(sizes)
     bench_mod = _import("dolfrac.bench")
+    extra = {"voids": True} if voids else {}
     try:
-        bench_mod.run(sizes=sizes_list, propagation=propagation, hydraulic=hydraulic, json_path=json_path)
+        bench_mod.run(sizes=sizes_list, propagation=propagation, hydraulic=hydraulic, json_path=json_path, **extra)
     except NotImplementedError as exc:
         _fail(exc, 2)
 
