@@ -6,7 +6,8 @@ A row per sample point (``kind`` = "point" or "line"): the displacement u (m) of
 Eq. (7) at the point (``xfem.evaluate.at_points``: exact, the enriched field of its
 sub-cell) and the recovered Cauchy stress σ (Pa, tension positive;
 ``models.elastic.stress_at``: the affine least-squares fit of the cell stresses within
-2.5 cell sizes). A point inside a cavity or a hole has no values (NaN: an empty cell).
+2.5 cell sizes, over the samples of all ranks; near a crack the fit mixes the cells of
+both faces). A point inside a cavity or a hole has no values (NaN: an empty cell).
 A row per crossing of a line with a crack (``kind`` = "crossing"): the jump of the
 displacement [[u]] = u(x + δn) − u(x − δn) across the crack at the crossing x (n the
 unit normal of the crack segment there, δ = 10⁻⁶ of the smallest cell size), as the
@@ -21,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from mpi4py import MPI
 
-from dolfrac.models.elastic import ElasticModel, State, stress_at
+from dolfrac.models.elastic import ElasticModel, State, cell_stresses, stress_at
 from dolfrac.xfem import evaluate
 
 JUMP_OFFSET = 1e-6  # δ of the crack jump, in units of the smallest background cell size
@@ -101,7 +102,10 @@ def sample(model: ElasticModel, state: State, probes, step: int) -> list[dict]:
     es = state.es
     x = np.concatenate([p.points for p in probes])
     u = displacement(state, x)
-    sig = _combine(es.comm, stress_at(model, state, x))
+    # the cell samples of every rank: the recovered stress is then that of the serial run
+    # (a rank's own samples alone would give another fit near its partition boundary)
+    samples = tuple(np.concatenate(es.comm.allgather(a)) for a in cell_stresses(model, state))
+    sig = stress_at(model, state, x, samples)
     rows, i = [], 0
     for p in probes:
         s = np.linalg.norm(p.points - p.points[0], axis=1)
