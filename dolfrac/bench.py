@@ -1,4 +1,7 @@
-"""``dolfrac bench``: wall time per phase of a static XFEM solve, against a plain solve.
+"""``dolfrac bench``: wall time per phase of a static XFEM solve, against a plain solve
+(``--propagation``/``--hydraulic``: per step of whole driver runs, ``run_steps``;
+``--voids``: the cost of the void dofs and a quasi-static run with three voids,
+``run_voids``).
 
 The Griffith case of ``verification.griffith`` (plate 10 m × 30 m, centre crack
 (−1, 0)–(1, 0), E = 30 GPa, ν = 0.2, plane strain, 1 MPa on top, bottom roller and one
@@ -535,49 +538,76 @@ def measure_voids(h_void: float, comm=MPI.COMM_WORLD) -> dict:
     return row
 
 
-def run_voids(json_path=None, comm=MPI.COMM_WORLD, quiet: bool = False, steps: int = 6) -> dict:
-    """The void dofs' cost: static solves with about 4k, 17k, 36k and 70k held dofs
-    (``VOID_SIZES``; a holding that reallocated K per held dof grew quadratically), and a
-    quasi-static run with the three voids at ≈30k cells, per step by phase (target
-    ``VOID_STEP_TARGET``). A warm-up solve at the first size fills the FFCx cache."""
-    import tempfile
-
+def step_times(case, comm=MPI.COMM_WORLD) -> tuple[list[dict], int]:
+    """Wall time (s, max over ranks) and phases of every step of a run of ``case`` (the
+    driver's loop, no output folder): ([{"step", "wall_s", "phases": {phase: s}}], cells).
+    The meshing is not in any step."""
     from dolfrac import driver
+    from dolfrac.driver import loop as lp
+
+    timer = driver.setup.Timer()
+    setup = driver.build(case, comm, timer)
+    strategy, _ = driver.strategy_for(case, setup)
+    rows, seen = [], dict(timer.phases)
+    last = [time.perf_counter()]
+
+    def on_step(solved, recorder):
+        now = time.perf_counter()
+        phases = {k: v - seen.get(k, 0.0) for k, v in timer.phases.items()}
+        seen.update(timer.phases)
+        rows.append({"step": solved.step, "wall_s": _max(comm, now - last[0]),
+                     "phases": {k: _max(comm, v) for k, v in phases.items()}})
+        last[0] = now
+
+    lp.loop(setup, strategy, lp.Recorder(None, setup, strategy, comm=comm), timer, on_step=on_step)
+    return rows, int(setup.model.md.mesh.topology.index_map(2).size_global)
+
+
+def run_voids(json_path=None, comm=MPI.COMM_WORLD, quiet: bool = False, steps: int = 6) -> dict:
+    """The void dofs' cost: static solves with about 4k, 17k, 34k and 65k held dofs
+    (``VOID_SIZES``; a holding that reallocated K per held dof grew quadratically), and a
+    quasi-static run with the three voids at ≈30k cells, per step by phase: the first
+    step (which also cuts the cavities once: the cut is cached for the run) and the mean
+    of the others, against ``VOID_STEP_TARGET``. A warm-up solve at the first size and a
+    one-step warm-up run fill the FFCx cache."""
     from dolfrac.case import parse_case
 
     measure_voids(VOID_SIZES[0], comm)  # warm-up (not reported)
     static = [measure_voids(h, comm) for h in VOID_SIZES]
-    case = parse_case(void_case(crack=True, steps=steps))
-    with tempfile.TemporaryDirectory() as tmp:
-        driver.run_case(case.model_copy(update={"propagation": case.propagation.model_copy(
-            update={"max_steps": 1})}), Path(comm.bcast(tmp, root=0)), progress=False)  # warm-up
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        s = driver.run_case(case, Path(comm.bcast(tmp, root=0)), progress=False)
-        wall = time.perf_counter() - t0
-    n = s["steps"] + 1
-    ph = s["wall_time_s"]
-    run = {"cells": s["cells"], "steps": s["steps"], "solves": n, "wall_s": wall,
-           "per_step_s": (wall - ph.get("meshing", 0.0)) / n, "target_s": VOID_STEP_TARGET,
-           "per_step_phases_s": {k: ph.get(k, 0.0) / n for k in (*VOID_PHASES, "SIF", "output", "advance")},
-           "stop_reason": s["stop_reason"]}
+    step_times(parse_case(void_case(crack=True, steps=1)), comm)  # warm-up
+    rows, cells = step_times(parse_case(void_case(crack=True, steps=steps)), comm)
+    later = rows[1:]
+    names = sorted({k for r in rows for k in r["phases"]}, key=lambda k: (k not in VOID_PHASES, k))
+    run = {"cells": cells, "solves": len(rows), "steps": rows,
+           "first_step_s": rows[0]["wall_s"], "per_step_s": sum(r["wall_s"] for r in later) / len(later),
+           "mean_s": sum(r["wall_s"] for r in rows) / len(rows), "target_s": VOID_STEP_TARGET,
+           "per_step_phases_s": {k: sum(r["phases"].get(k, 0.0) for r in later) / len(later) for k in names}}
     run["target_met"] = bool(run["per_step_s"] <= VOID_STEP_TARGET)
     out = {"ranks": comm.size, "static": static, "quasi_static": run}
     if comm.rank == 0 and not quiet:
+        import sys
+
         from rich.console import Console
         from rich.table import Table
 
+        console = Console(stderr=True, width=None if sys.stderr.isatty() else 200)
         tab = Table(title="dolfrac bench --voids: static solves with three voids, wall time (s)")
         for col in ("cells", "held dofs", "solve", *VOID_PHASES):
             tab.add_column(col, justify="right")
         for r in static:
             tab.add_row(str(r["cells"]), str(r["held_dofs"]), f"{r['solve_s']:.3f}",
-                        *(f"{r['times'][k]:.3f}" for k in VOID_PHASES))
-        console = Console(stderr=True)
+                        *(f"{r['times'][k]:.4f}" for k in VOID_PHASES))
         console.print(tab)
-        console.print(f"quasi-static, {run['cells']} cells, {run['solves']} solves: {run['per_step_s']:.2f} s per "
-                      f"step (target {VOID_STEP_TARGET:g} s), meshing excluded; per step: "
-                      + ", ".join(f"{k} {v:.3f}" for k, v in run["per_step_phases_s"].items()), markup=False)
+        tab = Table(title=f"quasi-static run with three voids, {run['cells']} cells: wall time per step (s), "
+                          f"target {VOID_STEP_TARGET:g} s after the first step")
+        for col in ("step", "wall", *names):
+            tab.add_column(col, justify="right")
+        for r in rows:
+            tab.add_row(str(r["step"]), f"{r['wall_s']:.3f}", *(f"{r['phases'].get(k, 0.0):.3f}" for k in names))
+        tab.add_section()
+        tab.add_row("mean of steps ≥ 1", ("[green]" if run["target_met"] else "[red]") + f"{run['per_step_s']:.3f}",
+                    *(f"{run['per_step_phases_s'][k]:.3f}" for k in names))
+        console.print(tab)
         if json_path is not None:
             Path(json_path).parent.mkdir(parents=True, exist_ok=True)
             Path(json_path).write_text(json.dumps(out, indent=2) + "\n")
