@@ -44,8 +44,9 @@ ARRESTED = (" (an arrested tip reached a natural fracture and stays there: HF–
 class Recorder:
     """The outputs of a run: rows kept in memory (``tip_rows``, ``step_rows``) and, with
     an output folder, tips.csv, pressure.csv, steps/sifs_XXXX.csv, steps/contact_XXXX.csv
-    (the contact state of every crack facet with contact, ``io.contact_rows``), the
-    ParaView series and the restart states."""
+    (the contact state of every crack facet with contact, ``io.contact_rows``), the probes
+    of the set-up (steps/probes_XXXX.csv, ``dolfrac.probes``), the ParaView series and the
+    restart states."""
 
     def __init__(self, out_dir: Path | None, setup: Setup, strategy, writer=None, comm=MPI.COMM_WORLD,
                  previous: tuple[list, list] = ([], [])):
@@ -84,6 +85,11 @@ class Recorder:
                         [{"tip": r["tip"], **rad} for r in s.sifs for rad in r["radii"]])
         if s.state.contact is not None:
             dio.write_table(self.out / "steps" / f"contact_{s.step:04d}.csv", dio.contact_rows(s.state))
+        if self.setup.probes:
+            from dolfrac import probes
+
+            dio.write_table(self.out / "steps" / f"probes_{s.step:04d}.csv",
+                            probes.sample(self.setup.model, s.state, self.setup.probes, s.step))
         if self.writer is not None:
             self.writer.write(s.state, s.step, st.time(s))
         timer.add("output", time.perf_counter() - t0)

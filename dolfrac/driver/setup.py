@@ -1,5 +1,7 @@
-"""From a validated case to the objects of a run: mesh, elastic model, geometry,
-obstacles, and (fluid-driven) the hydraulic model with its injection points."""
+"""From a validated case to the objects of a run: mesh, elastic model (its loads:
+tractions and pressures on any boundary, meshed holes' walls included, and point
+forces; its constraints), geometry, obstacles, probes, and (fluid-driven) the
+hydraulic model with its injection points."""
 
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ from dolfrac import meshing, xfem
 from dolfrac.forms.contact import HF_TANGENTIAL_FRACTION, ContactLaws, ContactParameters
 from dolfrac.forms.elasticity import Loads, Material
 from dolfrac.models.elastic import Constraint, ElasticModel
+from dolfrac.probes import Probe
 from dolfrac.propagation import advance as adv
 from dolfrac.xfem.geometry import Cavity, Crack
 
@@ -42,13 +45,15 @@ class Timer:
 class Setup:
     """Everything a run needs, built from a case (or in code): the elastic model (with
     the contact laws of the crack faces, ``ElasticModel.contact``), the geometry it
-    starts from, what stops a tip, the tip increment (m) and the step limit."""
+    starts from, what stops a tip, the tip increment (m), the step limit and the probes
+    written at every step (``dolfrac.probes.Probe``)."""
 
     model: ElasticModel
     geometry: xfem.Geometry
     obstacles: adv.Obstacles
     increment: float = 0.0
     max_steps: int = 0
+    probes: tuple = ()
     initial: list = field(default_factory=list)  # the crack polylines the run started from (m)
 
     def __post_init__(self):
@@ -78,8 +83,10 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None, md=None) -> Set
     sxx, syy = (s.sigma_H, s.sigma_h) if s.sigma_H_direction == "x" else (s.sigma_h, s.sigma_H)
     loads = Loads(insitu=-np.diag([sxx, syy]) if (sxx or syy) else None,
                   insitu_boundaries=tuple(ids[b] for b in BOUNDARY_NAMES if b in ids),
-                  tractions={ids[t.boundary]: tuple(t.value) for t in case.traction},
-                  pressures={k: c.pressure for k, c in enumerate(case.crack) if c.kind == "HF" and c.pressure})
+                  tractions={ids[t.boundary]: tuple(t.value) for t in case.traction if t.value is not None},
+                  pressures={k: c.pressure for k, c in enumerate(case.crack) if c.kind == "HF" and c.pressure},
+                  boundary_pressures={ids[t.boundary]: t.pressure for t in case.traction if t.pressure is not None},
+                  point_forces=tuple((tuple(f.point), tuple(f.force)) for f in case.load))
     comps = {"fixed": (0, 1), "roller_x": (0,), "roller_y": (1,), "point_fixed": (0, 1),
              "point_roller_x": (0,), "point_roller_y": (1,)}
     cons = [Constraint(comps[b.type], boundary=ids[b.boundary] if b.boundary else None,
@@ -101,7 +108,8 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None, md=None) -> Set
     p = case.propagation
     model.contact = ContactLaws(nf, hf_contact(case, model))
     return Setup(model, xfem.Geometry(cracks, cavities), obstacles,
-                 p.increment if p else 0.0, p.max_steps if (p and case.kind != "static") else 0)
+                 p.increment if p else 0.0, p.max_steps if (p and case.kind != "static") else 0,
+                 Probe.from_case(case))
 
 
 def nf_contact(case) -> dict[int, ContactParameters]:

@@ -159,9 +159,15 @@ def _cavity_chords(polys: list[np.ndarray], cav: Cavity, tol: float, depth: int 
     """Split polygons by the chord through their two boundary crossings; a polygon
     crossed more than twice is fan-split and bisected (up to ``depth`` times)."""
     out = []
-    for P in polys:
-        Q = np.roll(P, -1, axis=0)
-        t = cav.edge_intersections(P, Q)
+    if not polys:
+        return out
+    # the crossings of every polygon's edges at once (one call: per polygon it was most
+    # of a cavity-cut cell's subdivision)
+    P_all = np.concatenate(polys)
+    t_all = cav.edge_intersections(P_all, np.concatenate([np.concatenate([P[1:], P[:1]]) for P in polys]))
+    ends = np.cumsum([len(P) for P in polys])
+    for P, t, end in zip(polys, np.split(t_all, ends[:-1]), ends):
+        Q = np.concatenate([P[1:], P[:1]])
         i, j = np.nonzero(np.isfinite(t))
         pts = P[i] + t[i, j, None] * (Q[i] - P[i])
         if len(pts) == 2 and np.linalg.norm(pts[1] - pts[0]) > tol:
@@ -213,7 +219,9 @@ def subdivide_cell(tri: np.ndarray, lines: list[tuple[np.ndarray, float]], tips:
         polys = _split_all(polys, t, t @ T, tol)
     for cav in cavities:
         polys = _cavity_chords(polys, cav, tol)
-        polys = [P for P in polys if cav.levelset(P.mean(axis=0)[None])[0] > 0.0]
+        if polys:
+            solid = cav.levelset(np.array([P.mean(axis=0) for P in polys])) > 0.0
+            polys = [P for P, keep in zip(polys, solid) if keep]
     out = []
     for P in polys:
         apex = 0
@@ -250,16 +258,27 @@ class CavityCache:
     def key(cav: Cavity) -> tuple:
         return (*cav.center.tolist(), cav.A, cav.B, cav.angle)
 
+    @staticmethod
+    def subcell_key(cell: int, opts: CutOptions, cavities) -> tuple:
+        """The key of the sub-cells of ``cell`` cut by ``cavities`` alone with ``opts``."""
+        return (int(cell), opts.tip_levels, opts.tip_grading, opts.cavity_levels,
+                *(CavityCache.key(cav) for cav in cavities))
 
-def _cavity_masks(cells_x, centroid, diam, cav: Cavity):
+
+def _cavity_masks(cells_x, centroid, diam, cav: Cavity, cache: CavityCache | None = None):
+    """(cut, inside, solid area) of every cell for one cavity; the sub-cells of the cut
+    cells (default ``CutOptions``) are kept in ``cache`` for ``build_subcells``."""
     chi_c = cav.levelset(centroid)
     near = np.abs(chi_c) <= diam
     cut = np.zeros(len(cells_x), dtype=bool)
     for c in np.nonzero(near)[0]:
         cut[c] = _touches(cav, cells_x[c])
     solid = np.abs(triangle_area(cells_x))
+    opts = CutOptions()
     for c in np.nonzero(cut)[0]:
-        sub = subdivide_cell(cells_x[c], [], [], [cav], CutOptions())
+        sub = subdivide_cell(cells_x[c], [], [], [cav], opts)
+        if cache is not None:
+            cache.subcells[CavityCache.subcell_key(c, opts, [cav])] = sub
         solid[c] = np.abs(triangle_area(sub)).sum() if len(sub) else 0.0
     return cut, (chi_c < 0) & ~cut, solid
 
@@ -282,7 +301,7 @@ def classify(cells_x: np.ndarray, cracks: list[Crack], cavities: list[Cavity], t
     for cav in cavities:
         key = CavityCache.key(cav)
         if cache is None or key not in cache.masks:
-            res = _cavity_masks(cells_x, centroid, diam, cav)
+            res = _cavity_masks(cells_x, centroid, diam, cav, cache)
             if cache is not None:
                 cache.masks[key] = res
         cut, ins, sol = cache.masks[key] if cache is not None else res
@@ -302,9 +321,10 @@ def classify(cells_x: np.ndarray, cracks: list[Crack], cavities: list[Cavity], t
         piece.append(touched)
         sides = np.zeros((n, 2))
         sides[np.arange(n), (phi_c > 0).astype(int)] = solid
-        for c in np.nonzero(touched & ~inside)[0]:
+        cut_cells = np.nonzero(touched & ~inside)[0]
+        for c, lines in zip(cut_cells, crack_lines_of_cells(crack, cells_x[cut_cells])):
             cavs = [cav for j, cav in enumerate(cavities) if cavity_cut[j][c]]
-            sub = subdivide_cell(cells_x[c], crack_lines(crack, cells_x[c]), [], cavs,
+            sub = subdivide_cell(cells_x[c], lines, [], cavs,
                                  CutOptions(0, 0.3, CutOptions.cavity_levels if cavs else 0))
             s = crack.signed_distance(sub.mean(axis=1)) > 0
             ar = np.abs(triangle_area(sub))
@@ -319,16 +339,21 @@ def classify(cells_x: np.ndarray, cracks: list[Crack], cavities: list[Cavity], t
 
 def crack_lines(crack: Crack, tri: np.ndarray) -> list[tuple[np.ndarray, float]]:
     """(unit normal, offset) of the lines of crack segments that touch triangle tri."""
-    h = np.max(np.linalg.norm(tri - np.roll(tri, 1, axis=0), axis=1))
+    return crack_lines_of_cells(crack, tri[None])[0]
+
+
+def crack_lines_of_cells(crack: Crack, tris: np.ndarray) -> list[list[tuple[np.ndarray, float]]]:
+    """``crack_lines`` of each triangle of tris (n, 3, 2), clipped all at once (one
+    ``segment_clip`` call: per cell it was half the time of the classification)."""
+    h = np.max(np.linalg.norm(tris - np.roll(tris, 1, axis=1), axis=2), axis=1)
     tol = GEOM_TOL * h
-    out = []
     a, b = crack.segments
     L = np.linalg.norm(b - a, axis=1)
-    for s in np.nonzero(segment_clip(tri[None], a, b, np.array([tol]))[0] * L > tol)[0]:
-        d = (b[s] - a[s]) / L[s]
-        n = np.array([-d[1], d[0]])
-        out.append((n, n @ a[s]))
-    return out
+    d = (b - a) / L[:, None]
+    n = np.stack([-d[:, 1], d[:, 0]], axis=1)
+    c = np.einsum("sk,sk->s", n, a)
+    hit = segment_clip(tris, a, b, tol) * L[None, :] > tol[:, None]
+    return [[(n[s], c[s]) for s in np.nonzero(row)[0]] for row in hit]
 
 
 def _cells_containing(cells_x: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -372,13 +397,17 @@ def build_subcells(cells_x: np.ndarray, region: np.ndarray, cls: CellClassificat
         _, g = crack.signed_distance_gradient(np.asarray(p, float)[None])
         for c in region[_cells_containing(cells_x[region], np.asarray(p, float))]:
             split_by_cell.setdefault(int(c), []).append((np.asarray(p, float), g[0]))
+    lines_of = {}  # (crack, cell) -> crack_lines
+    for k, cr in enumerate(cracks):
+        on = region[cls.piece[k][region]]
+        lines_of.update(zip(((k, int(c)) for c in on), crack_lines_of_cells(cr, cells_x[on])))
     for c in region:
-        lines = [ln for k, cr in enumerate(cracks) if cls.piece[k][c] for ln in crack_lines(cr, cells_x[c])]
+        lines = [ln for k in range(len(cracks)) if cls.piece[k][c] for ln in lines_of[(k, int(c))]]
         cavs = [cav for j, cav in enumerate(cavities) if cls.cavity_cut[j][c]]
         tps = tip_by_cell.get(int(c), [])
         spl = split_by_cell.get(int(c), [])
         if cavs and not (lines or tps or spl) and cache is not None:
-            key = (int(c), *(CavityCache.key(cav) for cav in cavs))
+            key = CavityCache.subcell_key(c, opts, cavs)
             if key not in cache.subcells:
                 cache.subcells[key] = subdivide_cell(cells_x[c], [], [], cavs, opts)
             sub = cache.subcells[key]
