@@ -1,7 +1,8 @@
 """``dolfrac bench``: wall time per phase of a static XFEM solve, against a plain solve
 (``--propagation``/``--hydraulic``: per step of whole driver runs, ``run_steps``;
 ``--voids``: the cost of the void dofs and a quasi-static run with three voids,
-``run_voids``).
+``run_voids``; ``--scaling``: the static Griffith case and the two-stage wellbore at
+several sizes on 1 and 2 ranks, ``run_scaling``).
 
 The Griffith case of ``verification.griffith`` (plate 10 m × 30 m, centre crack
 (−1, 0)–(1, 0), E = 30 GPa, ν = 0.2, plane strain, 1 MPa on top, bottom roller and one
@@ -37,6 +38,7 @@ measure of design.md §6–7 (34× for the all-fields layout, 1.2–1.5× for th
 from __future__ import annotations
 
 import json
+import math
 import resource
 import shutil
 import tempfile
@@ -612,3 +614,144 @@ def run_voids(json_path=None, comm=MPI.COMM_WORLD, quiet: bool = False, steps: i
             Path(json_path).parent.mkdir(parents=True, exist_ok=True)
             Path(json_path).write_text(json.dumps(out, indent=2) + "\n")
     return out
+
+
+# -- scaling: mesh size and MPI ranks ------------------------------------------------
+
+SCALING_CASES = ("griffith", "two_stage")
+
+
+def two_stage_case(n_cells: int, steps: int):
+    """demos/wellbore_two_stage.toml with its fracture zone's cell size h_zone chosen
+    for about ``n_cells`` cells (``meshing.estimate_cells``), ``steps`` steps, no output
+    files."""
+    from dolfrac.case import load_case
+
+    case = load_case(Path(__file__).parents[1] / "demos" / "wellbore_two_stage.toml")
+    params = dict(case.mesh.params)
+    for _ in range(4):  # the zone holds most cells: n ∝ h_zone⁻²
+        params["h_zone"] *= math.sqrt(meshing.estimate_cells("two_stage", params) / n_cells)
+    params["h_zone"] = float(params["h_zone"])
+    return case.model_copy(update={
+        "mesh": case.mesh.model_copy(update={"params": params}),
+        "propagation": case.propagation.model_copy(update={"max_steps": steps}),
+        "output": case.output.model_copy(update={"xdmf": False, "figure": False})})
+
+
+def _peak_mb(comm) -> float:
+    """The largest peak resident memory over the ranks (MB)."""
+    return comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.MAX)
+
+
+def scaling_row(kind: str, n_cells: int, steps: int = 3, comm=MPI.COMM_WORLD) -> dict:
+    """One row of the scaling benchmark on ``comm``: the static Griffith solve
+    (``measure``) or ``steps`` steps of the two-stage case (``two_stage_case``, the
+    driver's loop, ``step_times``): cells, ranks, the linear solver, meshing and set-up
+    time, the mean time per step and its phases (s, max over ranks), peak memory (MB,
+    the largest rank)."""
+    if kind not in SCALING_CASES:
+        raise ValueError(f"scaling case: one of {SCALING_CASES} (got {kind!r})")
+    solver = KSP_OPTIONS["pc_factor_mat_solver_type"].upper() + " (LU)"
+    if kind == "griffith":
+        r = measure(n_cells, comm, cold_jit=False, repeat=1)
+        t = {k: v for k, v in r["times"].items() if v is not None and k not in ("meshing", "plain solve")}
+        return {"case": kind, "cells": r["cells"], "ranks": comm.size, "solver": solver,
+                "meshing_s": r["times"]["meshing"], "setup_s": t.pop("model setup"),
+                "step_s": sum(t.values()), "phases": t, "peak_MB": _peak_mb(comm)}
+    case = two_stage_case(n_cells, steps)
+    t0 = time.perf_counter()
+    rows, cells = step_times(case, comm)
+    total = _max(comm, time.perf_counter() - t0)
+    later = rows[1:] or rows  # the first step also compiles and fills caches
+    phases: dict[str, float] = {}
+    for r in later:
+        for k, v in r["phases"].items():
+            if k != "meshing":
+                phases[k] = phases.get(k, 0.0) + v / len(later)
+    return {"case": kind, "cells": cells, "ranks": comm.size, "solver": solver,
+            "meshing_s": rows[0]["phases"].get("meshing") if rows else None,
+            "setup_s": total - sum(r["wall_s"] for r in rows), "first_step_s": rows[0]["wall_s"],
+            "step_s": float(np.mean([r["wall_s"] for r in later])), "steps": len(rows), "phases": phases,
+            "peak_MB": _peak_mb(comm)}
+
+
+def mpiexec() -> str:
+    """The mpiexec of the MPI mpi4py uses: ``$DOLFRAC_MPIEXEC``, next to the Python
+    executable (a virtualenv's, with the MPICH wheel), else on PATH."""
+    import os
+    import sys
+
+    found = os.environ.get("DOLFRAC_MPIEXEC") or (str(Path(sys.executable).parent / "mpiexec")
+                                                  if (Path(sys.executable).parent / "mpiexec").exists()
+                                                  else shutil.which("mpiexec"))
+    if not found:
+        raise NotImplementedError("dolfrac bench --scaling: no mpiexec found; set DOLFRAC_MPIEXEC to the mpiexec "
+                                  "of the MPI that mpi4py and DOLFINx are built with")
+    return found
+
+
+def run_scaling(sizes=(10_000, 50_000, 200_000), ranks=(1, 2), cases=SCALING_CASES, steps: int = 3,
+                json_path=None, quiet: bool = False) -> dict:
+    """Every case at every size on every rank count, each in its own ``mpiexec -n R``
+    (``python -m dolfrac.bench scaling CASE N STEPS``): the rows of ``scaling_row``
+    with the speed-up against the smallest rank count, and the growth of the time per
+    step with the cells (the exponent a of t ∝ N^a between the smallest and largest
+    size). Prints the table (stderr), writes the JSON to ``json_path``."""
+    import subprocess
+    import sys
+
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console(stderr=True)
+    say = (lambda m: None) if quiet else (lambda m: console.print(m, markup=False))
+    rows = []
+    for kind in cases:
+        for n in sizes:
+            for r in ranks:
+                say(f"bench --scaling: {kind}, ~{n} cells, {r} rank(s) ...")
+                proc = subprocess.run([mpiexec(), "-n", str(r), sys.executable, "-m", "dolfrac.bench", "scaling",
+                                       kind, str(n), str(steps)], capture_output=True, text=True)
+                lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+                if proc.returncode != 0 or not lines:
+                    raise RuntimeError(f"bench --scaling: {kind} at {n} cells on {r} ranks failed "
+                                       f"(exit {proc.returncode}):\n{proc.stderr[-3000:]}")
+                rows.append(json.loads(lines[-1]) | {"target_cells": n})
+    for row in rows:
+        base = next(x for x in rows if x["case"] == row["case"] and x["target_cells"] == row["target_cells"]
+                    and x["ranks"] == min(ranks))
+        row["speed_up"] = base["step_s"] / row["step_s"]
+    growth = {}
+    for kind in cases:
+        for r in ranks:
+            pts = sorted((x["cells"], x["step_s"]) for x in rows if x["case"] == kind and x["ranks"] == r)
+            if len(pts) > 1:
+                growth[f"{kind}, {r} rank(s)"] = math.log(pts[-1][1] / pts[0][1]) / math.log(pts[-1][0] / pts[0][0])
+    doc = {"rows": rows, "time_per_step_exponent": growth,
+           "note": "step_s: griffith, one static solve after meshing and model set-up; two_stage, the mean "
+                   "wall time of the steps after the first"}
+    if not quiet:
+        t = Table(title="dolfrac bench --scaling (s, max over ranks)")
+        for col in ("case", "cells", "ranks", "solver", "meshing", "set-up", "s/step", "speed-up", "peak MB"):
+            t.add_column(col, justify="right")
+        for x in rows:
+            t.add_row(x["case"], str(x["cells"]), str(x["ranks"]), x["solver"], f"{x['meshing_s'] or 0:.2f}",
+                      f"{x['setup_s']:.2f}", f"{x['step_s']:.2f}", f"{x['speed_up']:.2f}", f"{x['peak_MB']:.0f}")
+        console.print(t)
+        for k, a in growth.items():
+            say(f"time per step ∝ N^{a:.2f} ({k})")
+    if json_path is not None:
+        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+        Path(json_path).write_text(json.dumps(doc, indent=2) + "\n")
+    return doc
+
+
+if __name__ == "__main__":
+    import sys
+
+    if len(sys.argv) == 5 and sys.argv[1] == "scaling":
+        row = scaling_row(sys.argv[2], int(sys.argv[3]), int(sys.argv[4]))
+        if MPI.COMM_WORLD.rank == 0:
+            print(json.dumps(row), flush=True)
+    else:
+        sys.exit("usage: python -m dolfrac.bench scaling CASE N_CELLS STEPS (dolfrac bench --scaling runs it)")

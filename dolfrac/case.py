@@ -94,7 +94,7 @@ MAX_ISSUES_SHOWN = 50  # lines of a CaseError message (all are kept in ``issues`
 # What a restart state (driver.save_geometry) must hold; extra keys are allowed.
 STATE_KEYS = ("step", "kind", "cracks", "penetrated", "strategy", "kinks", "kink_corrections")
 STATE_CRACK_KEYS = ("points", "tip_start", "tip_end", "kind", "state")
-TIP_STATES = ("active", "none", "penetrated", "left-domain", "arrested", "natural", "propped")
+TIP_STATES = ("active", "none", "penetrated", "left-domain", "arrested", "natural", "propped", "waiting")
 
 GeneratorName = Literal["plate", "plate_with_hole", "plate_with_holes", "panel", "base_case", "two_stage",
                         "frictional_plate"]
@@ -851,6 +851,13 @@ class Proppant(_Section):
     packing: Annotated[Num, Field(gt=0, le=1)] = 0.74
     stiffness: Positive | None = None
 
+    @model_validator(mode="after")
+    def _check(self):
+        if self.packing <= self.concentration:
+            raise _Issues([(("packing",), f"must be above the concentration {self.concentration} (a pack is "
+                                          f"denser than the slurry; got {self.packing})")])
+        return self
+
 
 class Stage(_Section):
     """``[[stage]]``: the fracture ``crack`` (index of a ``[[crack]]``, an HF) pumped at
@@ -929,7 +936,10 @@ class Propagation(_Section):
     closed initial HF at t = 0, or ``"moving"``, from the initial HF already
     propagating as the M-vertex KGD of its length (``hydraulic.moving_start``).
     ``stop_past_cavities``: end the run once every active tip lies beyond every
-    cavity along its direction of growth (``propagation.past_cavities``)."""
+    cavity along its direction of growth (``propagation.past_cavities``). ``dt_tol``:
+    how close to critical (|ratio − 1|) a step's tips are brought; ``dt_growth``: the
+    largest ratio of a step's Δt to the previous one (a sub-critical step at that
+    bound is "capped": the next step tries ``dt_growth`` times longer)."""
 
     increment: Positive
     max_steps: Annotated[StrictInt, Field(ge=1)] = 40
@@ -939,6 +949,7 @@ class Propagation(_Section):
     start: Literal["closed", "moving"] = "closed"
     stop_past_cavities: StrictBool = False
     dt_tol: Annotated[Num, Field(gt=0, lt=1)] = 0.003
+    dt_growth: Annotated[Num, Field(gt=1)] = 4.0
 
 
 _PREFIX_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
@@ -1023,11 +1034,27 @@ class Solver(_Section):
         return self
 
 
+FieldName = Literal["sxx", "syy", "sxy", "vm", "s1", "ux", "uy"]  # as dolfrac.plot.FIELDS
+
+
 class Output(_Section):
-    """``[output]``: which files to write besides summary.json."""
+    """``[output]``: which files to write besides summary.json. ``field``: what
+    field.png shows (stress per cell in MPa, compression positive in hydraulic runs;
+    displacement in mm; default σyy, u_y for propagation runs); ``view`` = [xmin, ymin,
+    xmax, ymax] (m): the window of field.png, and where summary.json's ``field_range``
+    (the field's min and max at the last step) is taken (default: everywhere)."""
 
     xdmf: StrictBool = True
     figure: StrictBool = True
+    field: FieldName | None = None
+    view: tuple[Num, Num, Num, Num] | None = None
+
+    @model_validator(mode="after")
+    def _check_view(self):
+        if self.view is not None and not (self.view[0] < self.view[2] and self.view[1] < self.view[3]):
+            raise _Issues([(("view",), f"must be [xmin, ymin, xmax, ymax] with xmin < xmax and ymin < ymax "
+                                       f"(got {list(self.view)})")])
+        return self
 
 
 # --------------------------------------------------------------------- geometry checks

@@ -286,13 +286,13 @@ def _results_table(results) -> Table:
     return table
 
 
-def _parse_sizes(text: str) -> list[int]:
+def _parse_sizes(text: str, option: str = "--sizes") -> list[int]:
     try:
         sizes = [int(s) for s in text.replace(" ", "").split(",") if s]
     except ValueError:
         sizes = []
     if not sizes or any(s <= 0 for s in sizes):
-        _fail(f"--sizes: expected comma-separated positive integers, got {text!r}", 2)
+        _fail(f"{option}: expected comma-separated positive integers, got {text!r}", 2)
     return sizes
 
 
@@ -307,22 +307,46 @@ def bench(
     voids: Annotated[bool, typer.Option(
         "--voids", help="Instead, the cost of the void dofs: static solves with 4k-70k held dofs and a "
                         "quasi-static run with three voids at 30k cells, per step by phase.")] = False,
+    scaling: Annotated[bool, typer.Option(
+        "--scaling", help="Instead, the static Griffith case and the two-stage wellbore at --sizes (default "
+                          "10000,50000,200000) on --ranks, each in its own mpiexec: time per step by phase, "
+                          "peak memory, speed-up.")] = False,
+    ranks: Annotated[str, typer.Option("--ranks", help="Comma-separated MPI rank counts for --scaling.")] = "1,2",
+    steps: Annotated[int, typer.Option("--steps", min=1, help="Two-stage steps per --scaling run.")] = 3,
     json_path: Annotated[Optional[Path], typer.Option(
         "--json", metavar="FILE", help="Write the timings to FILE as JSON.")] = None,
 ):
     """Benchmark dolfrac at several problem sizes (see dolfrac.bench)."""
-    sizes_list = _parse_sizes(sizes)
     bench_mod = _import("dolfrac.bench")
-    extra = {"voids": True} if voids else {}
     try:
-        bench_mod.run(sizes=sizes_list, propagation=propagation, hydraulic=hydraulic, json_path=json_path, **extra)
-    except NotImplementedError as exc:
+        if scaling:
+            given = sizes != "5000,20000,80000"
+            bench_mod.run_scaling(sizes=_parse_sizes(sizes) if given else (10_000, 50_000, 200_000),
+                                  ranks=_parse_sizes(ranks, "--ranks"), steps=steps, json_path=json_path)
+            return
+        extra = {"voids": True} if voids else {}
+        bench_mod.run(sizes=_parse_sizes(sizes), propagation=propagation, hydraulic=hydraulic, json_path=json_path,
+                      **extra)
+    except (NotImplementedError, RuntimeError) as exc:
         _fail(exc, 2)
 
 
 def main() -> None:
-    """Console-script entry point (``dolfrac``)."""
-    app(prog_name="dolfrac")
+    """Console-script entry point (``dolfrac``). Under MPI, an unexpected error on one
+    rank (the others would wait for it in a collective call for ever) prints its
+    traceback with the rank and aborts every rank with exit status 1."""
+    try:
+        app(prog_name="dolfrac")
+    except Exception:
+        mpi = sys.modules.get("mpi4py.MPI")
+        if mpi is None or mpi.COMM_WORLD.size == 1:
+            raise
+        import traceback
+
+        traceback.print_exc()
+        print(f"dolfrac: rank {mpi.COMM_WORLD.rank} of {mpi.COMM_WORLD.size} failed (above); aborting all ranks",
+              file=sys.stderr, flush=True)
+        mpi.COMM_WORLD.Abort(1)
 
 
 if __name__ == "__main__":

@@ -82,14 +82,47 @@ def _draw_geometry(ax, geo, holes=(), tips=()) -> None:
         ax.plot(p[:, 0], p[:, 1], "o", color="red", ms=5, zorder=5, label="tip")
 
 
+FIELDS = (*STRESS_LABELS, *DISPLACEMENT_LABELS)
+
+
+def _check_field(field: str) -> None:
+    if field not in FIELDS:
+        raise ValueError(f"unknown field {field!r}; choose from {list(FIELDS)}")
+
+
+def _in_view(x: np.ndarray, view) -> np.ndarray:
+    """Mask of the triangles (x: (n, 3, 2), m) whose centroid lies in ``view`` =
+    (xmin, ymin, xmax, ymax) (m; None: all)."""
+    if view is None:
+        return np.ones(len(x), dtype=bool)
+    c = x.mean(axis=1)
+    return (c[:, 0] >= view[0]) & (c[:, 0] <= view[2]) & (c[:, 1] >= view[1]) & (c[:, 1] <= view[3])
+
+
+def field_range(model: ElasticModel, state: State, field: str = "syy", view=None,
+                compression_positive: bool = False) -> tuple[float, float]:
+    """(min, max) of ``field`` (as ``plot_state``: stresses per cell in MPa,
+    displacements per vertex in mm) over the standard cells and cut sub-cells whose
+    centroid lies in ``view`` = (xmin, ymin, xmax, ymax) (m; None: everywhere), e.g.
+    the largest σxx of a zone. Collective."""
+    _check_field(field)
+    x, u, sig = _local_triangles(model, state)
+    values, _ = _field_values(model, field, sig, u, compression_positive)
+    v = values[_in_view(x.reshape(-1, 3, 2), view)]
+    comm = state.es.comm
+    lo = comm.allreduce(float(np.nanmin(v)) if v.size else np.inf, op=MPI.MIN)
+    hi = comm.allreduce(float(np.nanmax(v)) if v.size else -np.inf, op=MPI.MAX)
+    return lo, hi
+
+
 def plot_state(model: ElasticModel, state: State, path: Path, field: str = "syy", title: str = "",
-               scale: float | None = None, compression_positive: bool = False) -> Path:
-    """Tripcolor of ``field`` (``sxx``, ``syy``, ``sxy``, ``vm``: constant per cell, MPa;
-    ``ux``, ``uy``: per vertex, mm) over the standard cells and the cut sub-cells,
-    with cracks, cavities, meshed holes, enriched nodes by kind and tips. ``scale``
-    draws the deformed shape x + scale·u. Collective; rank 0 writes the PNG."""
-    if field not in STRESS_LABELS and field not in DISPLACEMENT_LABELS:
-        raise ValueError(f"unknown field {field!r}; choose from {[*STRESS_LABELS, *DISPLACEMENT_LABELS]}")
+               scale: float | None = None, compression_positive: bool = False, view=None) -> Path:
+    """Tripcolor of ``field`` (``sxx``, ``syy``, ``sxy``, ``vm``, ``s1``: constant per
+    cell, MPa; ``ux``, ``uy``: per vertex, mm) over the standard cells and the cut
+    sub-cells, with cracks, cavities, meshed holes, enriched nodes by kind and tips.
+    ``scale`` draws the deformed shape x + scale·u; ``view`` = (xmin, ymin, xmax, ymax)
+    (m) zooms in (the colour range is that of the view). Collective; rank 0 writes."""
+    _check_field(field)
     comm = state.es.comm
     x, u, sig = _local_triangles(model, state)
     x, u, sig = (_gather(comm, a) for a in (x, u, sig))
@@ -100,7 +133,8 @@ def plot_state(model: ElasticModel, state: State, path: Path, field: str = "syy"
     xy = (x + scale * u if scale else x).reshape(-1, 2)
     tri = Triangulation(xy[:, 0], xy[:, 1], np.arange(len(xy)).reshape(-1, 3))
     fig, ax = plt.subplots(figsize=(8, 6))
-    lo, hi = np.nanpercentile(values, [1, 99]) if values.size else (0.0, 1.0)
+    seen = values[_in_view(x.reshape(-1, 3, 2), view)] if values.ndim == 1 else values
+    lo, hi = np.nanpercentile(seen, [1, 99]) if seen.size else (0.0, 1.0)
     kw = {"cmap": "viridis", "vmin": lo, "vmax": hi}
     if values.ndim == 1:
         pc = ax.tripcolor(tri, facecolors=values, **kw)
@@ -113,6 +147,9 @@ def plot_state(model: ElasticModel, state: State, path: Path, field: str = "syy"
             m, c = KIND_STYLE.get(kind, OTHER_STYLES[i % len(OTHER_STYLES)])
             ax.plot(p[:, 0], p[:, 1], m, mfc="none", mec=c, ms=4, label=f"{kind} nodes")
     ax.set_aspect("equal")
+    if view is not None:
+        ax.set_xlim(view[0], view[2])
+        ax.set_ylim(view[1], view[3])
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     shape = f", deformed ×{scale:g}" if scale else ""

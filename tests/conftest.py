@@ -7,13 +7,32 @@ once per session (test_verification checks them, test_mpi compares MPI runs with
 (``create_rectangle``) with the boundary ids of ``meshes.generators`` (left 1, right 2,
 bottom 3, top 4), for problems whose crack must run exactly through mesh nodes or
 along mesh edges.
+
+Generated meshes are cached in a temporary folder of the session
+(``DOLFRAC_MESH_CACHE``). After every test the garbage collector runs: meshes and PETSc objects caught in
+reference cycles each hold a duplicated MPI communicator until they are collected,
+and MPICH allows 2048 per process (the whole suite in one process ran out of them).
 """
 
 from __future__ import annotations
 
+import gc
+import os
+import tempfile
+
 import numpy as np
 import pytest
 from mpi4py import MPI
+
+# the session's meshes are cached in a folder of its own (meshing.cache_dir), shared with
+# the mpiexec runs the tests launch; a user's cache is left alone
+os.environ.setdefault("DOLFRAC_MESH_CACHE", tempfile.mkdtemp(prefix="dolfrac-meshes-"))
+
+
+@pytest.fixture(autouse=True)
+def _collect_garbage():
+    yield
+    gc.collect()
 
 
 @pytest.fixture(scope="session")

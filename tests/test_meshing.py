@@ -153,3 +153,25 @@ def test_gmsh_session_is_left_clean():
 def test_bad_input_raises_value_error_naming_parameter(generator, params, parameter):
     with pytest.raises(ValueError, match=parameter):
         meshing.build(generator, **params)
+
+
+def test_a_cached_mesh_is_the_generated_one(tmp_path, monkeypatch):
+    """The second build of the same generator and parameters reads the mesh cache
+    (meshing.cache_dir) and gives the same mesh: nodes, cells and tags bit for bit;
+    other parameters make another entry; DOLFRAC_MESH_CACHE=off writes nothing."""
+    monkeypatch.setenv("DOLFRAC_MESH_CACHE", str(tmp_path / "cache"))
+    params = {"width": 2.0, "height": 1.0, "h": 0.2, "hole_radius": 0.2}
+    first = meshing.build("plate_with_hole", **params)
+    assert len(list((tmp_path / "cache").glob("plate_with_hole-*.msh"))) == 1
+    again = meshing.build("plate_with_hole", **params)
+    a, b = first, again
+    assert np.array_equal(a.mesh.geometry.x, b.mesh.geometry.x)
+    assert np.array_equal(a.mesh.geometry.dofmaps[0], b.mesh.geometry.dofmaps[0])
+    assert np.array_equal(a.facet_tags.indices, b.facet_tags.indices)
+    assert np.array_equal(a.facet_tags.values, b.facet_tags.values)
+    assert a.boundary_ids == b.boundary_ids and a.holes == b.holes
+    assert {k: v for k, v in a.info.items()} == b.info
+    meshing.build("plate_with_hole", **{**params, "h": 0.25})
+    assert len(list((tmp_path / "cache").glob("plate_with_hole-*.msh"))) == 2
+    monkeypatch.setenv("DOLFRAC_MESH_CACHE", "off")
+    assert meshing.cache_dir() is None

@@ -199,3 +199,29 @@ def test_wellbore_hydraulic_run_is_rank_independent(tmp_path):
     for a, b in zip(rows[1], rows[2]):
         for k in ("t", "p_inj", "w_inj", "stored"):
             assert b[k] == pytest.approx(a[k], rel=1e-8), k
+
+
+ONE_RANK_FAILS = """
+import sys
+import dolfrac
+from mpi4py import MPI
+from dolfrac import cli
+
+def app(**kw):
+    if MPI.COMM_WORLD.rank == 1:
+        raise RuntimeError("boom on rank 1")
+    MPI.COMM_WORLD.barrier()  # rank 0 waits for rank 1 in a collective
+
+cli.app = app
+cli.main()
+"""
+
+
+def test_a_failing_rank_brings_the_others_down():
+    """An unexpected error on one rank of the CLI aborts every rank with the message
+    (rank 0, waiting in a collective, would otherwise hang)."""
+    _require("mpiexec")
+    proc = subprocess.run([str(MPIEXEC), "-n", "2", sys.executable, "-c", ONE_RANK_FAILS], capture_output=True,
+                          text=True, timeout=120, env=_env())
+    assert proc.returncode != 0
+    assert "boom on rank 1" in proc.stderr and "rank 1 of 2 failed" in proc.stderr

@@ -118,6 +118,8 @@ def run_case(case, out_dir: Path, restart: Path | None = None, progress: bool = 
         if writer is not None:
             writer.close()
         _summarise(summary, setup, strategy, rec, timer, t_start)
+        if rec.last is not None and summary["status"] == "completed":
+            summary["field_range"] = _field_range(setup, rec, case)
         if comm.rank == 0:
             dio.write_json(out_dir / "summary.json", summary)
     if failed is not None:
@@ -191,6 +193,24 @@ class _progress:
         return False
 
 
+def _field(case) -> str:
+    """The field of field.png and of ``field_range`` (``[output] field``)."""
+    return case.output.field or ("syy" if case.kind in ("hydraulic", "static") else "uy")
+
+
+def _field_range(setup: Setup, rec: lp.Recorder, case) -> dict:
+    """summary.json's ``field_range``: the min and max of the output field at the last
+    step inside ``[output] view``."""
+    from dolfrac import plot
+
+    hydraulic = case.kind == "hydraulic"
+    lo, hi = plot.field_range(setup.model, rec.last.state, _field(case), case.output.view, hydraulic)
+    view = case.output.view
+    return {"field": _field(case), "min": lo, "max": hi, "view": list(view) if view is not None else None,
+            "units": "mm" if _field(case) in ("ux", "uy") else "MPa",
+            "sense": "compression positive" if hydraulic else "tension positive"}
+
+
 def _figures(setup: Setup, rec: lp.Recorder, out_dir: Path, case) -> None:
     from dolfrac import plot
 
@@ -198,8 +218,8 @@ def _figures(setup: Setup, rec: lp.Recorder, out_dir: Path, case) -> None:
         return
     last = rec.last
     hydraulic = case.kind == "hydraulic"
-    plot.plot_state(setup.model, last.state, out_dir / "field.png", field="syy" if hydraulic or case.kind == "static"
-                    else "uy", compression_positive=hydraulic, title=f"{case.name}: last step")
+    plot.plot_state(setup.model, last.state, out_dir / "field.png", field=_field(case),
+                    compression_positive=hydraulic, title=f"{case.name}: last step", view=case.output.view)
     if case.kind != "static":
         paths = {f"crack {k}": c.points for k, c in enumerate(setup.geometry.cracks)}
         plot.plot_paths(out_dir / "path.png", paths, setup.geometry.cavities, bounds=setup.obstacles.bounds,

@@ -191,8 +191,8 @@ def _stop(setup: Setup, s: Solved, step: int, on_step) -> str | None:
             return reason
     geo = setup.geometry
     states = [c.state[e] for c in geo.cracks for e in (0, 1) if c.state[e] not in ("none", "natural")]
-    if states and all(x == "propped" for x in states):
-        return None  # a staged run: its strategy ends it once the last stage has closed
+    if states and all(x in ("propped", "waiting") for x in states):
+        return None  # a staged run between stages: its strategy ends it once the last has closed
     if not any(x == "active" for x in states):
         if not states:
             return "static solve" if setup.max_steps == 0 else "no crack tip"

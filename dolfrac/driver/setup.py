@@ -157,7 +157,7 @@ def hydraulic_model(case, setup: Setup):
     def make(kind):
         c = setup.model.contact
         return HydraulicModel(setup.model, Fluid(f.mu, f.C_L), injections, geo, tip=TipCondition(kind, p.tip_distance),
-                              control=p.control, search=SearchSettings(tol=p.dt_tol, accept=max(0.01, p.dt_tol)),
+                              control=p.control, search=SearchSettings(tol=p.dt_tol, accept=max(0.01, p.dt_tol), growth=p.dt_growth),
                               penalty=c.hf.kN, hf_contact=c.hf, nf_contact=c.nf, proppant=proppant)
 
     hm = make("lefm")

@@ -147,6 +147,21 @@ class LoadControlled:
         interpenetrate, it has no physical growth direction here)."""
         return np.where(adv.critical_tips(s.ratios, s.can_grow & _open(s.sifs)), self.increment, 0.0)
 
+    def _start_stages(self, geo) -> None:
+        """The fracture of a stage still to come waits dry; it is pumped from its start."""
+        for st in self.stages:
+            if self.fs.t < st.t_start * (1 - 1e-12):
+                if st.crack in self.hm.hf:
+                    self.hm.wait(geo, self.fs, st.crack)
+            elif st.crack in self.hm.waiting:
+                self.hm.pump(geo, self.fs, st.crack)
+                self._drop_previous()  # a new fluid network: its first solve starts closed
+
+    def _drop_previous(self) -> None:
+        if self.previous is not None:
+            self.previous[1].destroy()
+        self.previous = None
+
     def accept(self, s: Solved) -> None:
         pass
 
@@ -227,6 +242,7 @@ class FluidDriven:
             self.hm.prop(geo, self.fs, k)
         self.pending = []
         self.hm.sync(geo, self.fs)
+        self._start_stages(geo)
         active = _active(geo, geo.tips())
         if not self.hm.hf and self.hm.propped:
             rec = self.hm.closure(geo)
@@ -234,6 +250,21 @@ class FluidDriven:
             rec = self.hm.step(geo, self.fs, self.dt_guess, active, self._bounds(), self.previous)
         self.timings["dt search"] = self.timings.get("dt search", 0.0) + rec.search_time
         return Solved(step, rec.state, rec.sifs, rec.ratios, active, rec)
+
+    def _start_stages(self, geo) -> None:
+        """The fracture of a stage still to come waits dry; it is pumped from its start."""
+        for st in self.stages:
+            if self.fs.t < st.t_start * (1 - 1e-12):
+                if st.crack in self.hm.hf:
+                    self.hm.wait(geo, self.fs, st.crack)
+            elif st.crack in self.hm.waiting:
+                self.hm.pump(geo, self.fs, st.crack)
+                self._drop_previous()  # a new fluid network: its first solve starts closed
+
+    def _drop_previous(self) -> None:
+        if self.previous is not None:
+            self.previous[1].destroy()
+        self.previous = None
 
     def accept(self, s: Solved) -> None:
         """The fluid state after the step: time, injected and leaked volumes, the new
@@ -266,8 +297,7 @@ class FluidDriven:
         return np.where([t.crack in self.pending for t in s.es.tips], 0.0, out)
 
     def carry(self, s: Solved) -> None:
-        if self.previous is not None:
-            self.previous[1].destroy()
+        self._drop_previous()
         self.previous = (s.es, s.state.problem.x.copy())
 
     def time(self, s: Solved) -> float:

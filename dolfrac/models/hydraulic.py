@@ -24,7 +24,10 @@ fluid network. Arc lengths σ of crack k are measured from a material point of t
 crack (its injection point, or the midpoint of its initial polyline), so growth at
 either end leaves them unchanged.
 
-Stages (``prop``): when a stage's pumping ends, its fracture is propped: the pack width
+Stages (``wait``, ``pump``, ``prop``): the fracture of a stage not yet pumped is a dry
+crack (kind "PF" without a pack, its tips "waiting": closed faces in contact, no fluid);
+its stage starts it as an HF with no fluid. When a stage's pumping ends, its fracture is
+propped: the pack width
 w_p = w_o·c/η of the opening w_o at the end of pumping is kept (``forms.proppant``), the
 crack becomes a propped fracture (kind "PF", its tips "propped": it no longer grows or
 carries fluid), its fluid drains (its stored volume is booked as drained), and from the
@@ -223,6 +226,7 @@ class HydraulicModel:
         self.proppant = proppant or Proppant()
         self.hf = [k for k, c in enumerate(geo.cracks) if c.kind == "HF"]
         self.propped: dict[int, PackWidth] = {}
+        self.waiting: list[int] = []
         for inj in self.injections:
             if inj.crack not in self.hf:
                 raise ValueError(f"injection {inj.name!r}: crack {inj.crack} is not a hydraulic fracture")
@@ -280,20 +284,43 @@ class HydraulicModel:
         return Coupled(pb, State(es, u_bg, w, pb, m.sigma_bg, sigma_cut, contact=contact), dt, w_res, source)
 
     def dry_contact(self) -> FaceContact | None:
-        """The contact law of the faces without fluid: the natural fractures' and, with
-        the pack width as offset, the propped fractures' (k_N the pack stiffness, the
-        friction of closed HF faces); None if there are none."""
+        """The contact law of the faces without fluid: the natural fractures', with the
+        pack width as offset the propped fractures' (k_N the pack stiffness, the friction
+        of closed HF faces) and the waiting ones' (the law of closed HF faces); None if
+        there are none."""
         hf = self.hf_contact
         kp = self.proppant.stiffness or self.penalty
         pf = {k: ContactParameters(kp, hf.kT, hf.phi_f, hf.c_f) for k in self.propped}
-        return FaceContact({**self.nf_contact, **pf}, self.propped) if self.nf_contact or pf else None
+        dry = {**self.nf_contact, **pf, **{k: hf for k in self.waiting}}
+        return FaceContact(dry, self.propped) if dry else None
 
     # -- stages -------------------------------------------------------------------------
     def sync(self, geo: Geometry, fs: FluidState) -> None:
-        """The fluid-filled and the propped cracks of ``geo`` and ``fs`` (after a prop or
-        a restart)."""
+        """The fluid-filled, the propped and the waiting cracks of ``geo`` and ``fs``
+        (after a change of stage or a restart)."""
         self.hf = [k for k, c in enumerate(geo.cracks) if c.kind == "HF"]
-        self.propped = {k: fs.propped[k] for k, c in enumerate(geo.cracks) if c.kind == "PF"}
+        dry = [k for k, c in enumerate(geo.cracks) if c.kind == "PF"]
+        self.propped = {k: fs.propped[k] for k in dry if k in fs.propped}
+        self.waiting = [k for k in dry if k not in fs.propped]
+
+    def wait(self, geo: Geometry, fs: FluidState, k: int) -> None:
+        """HF crack k, whose stage is still to come, waits dry (module docstring): kind
+        "PF" without a pack, its active tips "waiting"."""
+        if geo.cracks[k].kind != "HF" or k in fs.propped or fs.stored(k) != 0.0:
+            raise ValueError(f"wait: crack {k} is not a hydraulic fracture without fluid")
+        self._turn(geo, fs, k, "PF", "active", "waiting")
+
+    def pump(self, geo: Geometry, fs: FluidState, k: int) -> None:
+        """Start the stage of waiting crack k: an HF with no fluid, its tips active."""
+        if k not in self.waiting:
+            raise ValueError(f"pump: crack {k} is not waiting for its stage")
+        self._turn(geo, fs, k, "HF", "waiting", "active")
+
+    def _turn(self, geo: Geometry, fs: FluidState, k: int, kind: str, state: str, new: str) -> None:
+        crack = geo.cracks[k]
+        crack.kind = kind
+        crack.state = [new if st == state else st for st in crack.state]
+        self.sync(geo, fs)
 
     def prop(self, geo: Geometry, fs: FluidState, k: int) -> PackWidth:
         """Prop HF crack k at the end of its pumping (module docstring): its pack width
@@ -308,10 +335,7 @@ class HydraulicModel:
                                       evaluate.trace_points())
         fs.propped[k] = width
         fs.drained[k] = float(wq.sum())
-        crack = geo.cracks[k]
-        crack.kind = "PF"
-        crack.state = ["propped" if st == "active" else st for st in crack.state]
-        self.sync(geo, fs)
+        self._turn(geo, fs, k, "PF", "active", "propped")
         return width
 
     def closure(self, geo: Geometry) -> HydraulicStep:
@@ -654,7 +678,7 @@ class HydraulicModel:
         row = {}
         for inj in self.injections:
             k = inj.crack
-            if k not in self.hf:  # propped and drained
+            if k not in self.hf:  # waiting, or propped and drained
                 row[f"Q_{inj.name}"], row[f"V_{inj.name}"] = 0.0, fs.injected.get(inj.name, 0.0)
                 continue
             s_inj = float(self.sigma(es.geo, k, inj.x[None])[0])

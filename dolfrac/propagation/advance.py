@@ -124,7 +124,7 @@ def grow(geo, tip, q: np.ndarray, event: str, cavity: int) -> None:
 # -- the tip advance of a step (every kind of run) ------------------------------------
 
 ADVANCE_TOL = 1e-2  # tips within 1 % of the critical one advance together
-LOCAL_SYMMETRY = 0.1  # |K_II|/K_I after a kink above which a K_II of flipped sign is corrected
+LOCAL_SYMMETRY = 0.1  # |K_II|/|K_I| after a kink above which a K_II of flipped sign is corrected
 
 
 def critical_tips(ratio: np.ndarray, can_grow: np.ndarray, tol: float = ADVANCE_TOL) -> np.ndarray:
@@ -197,7 +197,10 @@ def advance_tips(geo, tips, sifs: list[dict], lengths: np.ndarray, obs: Obstacle
 def local_symmetry(geo, tips, sifs: list[dict], kinks: dict, obs: Obstacles, tip_h) -> int:
     """The principle of local symmetry over a finite increment: a tip whose K_II
     changed sign after its last kink α (and is still above ``LOCAL_SYMMETRY`` K_I)
-    overshot the curving path. K_II varies about linearly with the kink angle, from
+    overshot the curving path (a tip shut after its advance too: in a fluid-driven step
+    the fluid has not filled the new segment yet, and the shear of a deviatoric in-situ
+    stress on a segment that turned too far gives a K_II of opposite sign, several times
+    K_IC, at any K_I). K_II varies about linearly with the kink angle, from
     K_II,prev at α = 0 (the straight continuation sees about the same field) to
     K_II at α, so K_II = 0 at α* = α K_II,prev/(K_II,prev − K_II): the last segment is
     turned to α* about its start (same length). ``kinks``: the ``advance_tips`` of the
@@ -207,9 +210,9 @@ def local_symmetry(geo, tips, sifs: list[dict], kinks: dict, obs: Obstacles, tip
     for t, (tip, s) in enumerate(zip(tips, sifs)):
         k = kinks.get((tip.crack, tip.end))
         # a tip that stopped (arrested at an obstacle, propped) keeps its path
-        if k is None or s["KI"] <= 0 or geo.cracks[tip.crack].state[0 if tip.end == 0 else 1] != "active":
+        if k is None or geo.cracks[tip.crack].state[0 if tip.end == 0 else 1] != "active":
             continue
-        if s["KII"] * k.KII >= 0 or abs(s["KII"]) <= LOCAL_SYMMETRY * s["KI"]:
+        if s["KII"] * k.KII >= 0 or abs(s["KII"]) <= LOCAL_SYMMETRY * abs(s["KI"]):
             continue
         a_star = k.alpha * k.KII / (k.KII - s["KII"])
         q, event, _ = advance(k.start, k.direction, a_star, k.length, obs, 0.1 * tip_h[t])

@@ -52,8 +52,9 @@ class Crack:
 
     ``tip_start``/``tip_end`` say whether the first/last point is a tip (an end on or
     outside the domain boundary, or inside a meshed hole, is not). ``kind`` is "HF"
-    (hydraulic, fluid-filled), "NF" (natural, frictional) or "PF" (a propped hydraulic
-    fracture: drained, its faces on the proppant pack, ``forms.proppant``).
+    (hydraulic, fluid-filled), "NF" (natural, frictional) or "PF" (a dry hydraulic
+    fracture: propped, drained and its faces on the proppant pack, ``forms.proppant``;
+    or waiting for its stage, no pack).
     """
 
     points: np.ndarray
