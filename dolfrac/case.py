@@ -70,6 +70,7 @@ __all__ = [
     "Load",
     "Material",
     "Mesh",
+    "Numerics",
     "Output",
     "Probe",
     "Propagation",
@@ -778,6 +779,25 @@ class Crack(_Section):
         return self
 
 
+class Numerics(_Section):
+    """``[numerics]``: the discretisation parameters, each with the default the
+    verification was measured with. ``quadrature_degree``: of the sub-cell integrals of
+    enriched cells; ``tip_radius_factor``: the tip-enrichment radius in tip elements
+    (``kinds.TipBranch``); ``tip_levels``, ``tip_grading``: the graded sub-cell fan
+    around a tip (``cut.CutOptions``); ``cavity_levels``: bisections of a cavity-cut
+    cell before its boundary chords; ``residual_aperture`` (m): the hydraulic aperture
+    of closed walls in the flow law; ``stabilization``: β of the pressure stabilisation
+    β h³/E′ (``lubrication.fluid_terms``)."""
+
+    quadrature_degree: Annotated[StrictInt, Field(ge=2, le=16)] = 8
+    tip_radius_factor: Annotated[Num, Field(ge=0, le=10)] = 2.0
+    tip_levels: Annotated[StrictInt, Field(ge=0, le=6)] = 2
+    tip_grading: Annotated[Num, Field(gt=0, lt=1)] = 0.3
+    cavity_levels: Annotated[StrictInt, Field(ge=0, le=6)] = 2
+    residual_aperture: Annotated[Num, Field(gt=0, le=1e-3)] = 1e-7
+    stabilization: NonNegative = 10.0
+
+
 class HFContact(_Section):
     """``[hf_contact]``: contact of closed hydraulic-fracture faces (Eqs. (10), (11),
     ``forms.contact``): friction angle (degrees), cohesion c_f (Pa), penalties k_N, k_T
@@ -1275,6 +1295,7 @@ class Case(_Section):
     propagation: Propagation | None = None
     hf_contact: HFContact = Field(default_factory=HFContact)
     probe: tuple[Probe, ...] = ()
+    numerics: Numerics = Field(default_factory=Numerics)
     solver: Solver = Field(default_factory=Solver)
     output: Output = Field(default_factory=Output)
 

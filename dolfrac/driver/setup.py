@@ -17,6 +17,7 @@ from dolfrac.forms.elasticity import Loads, Material
 from dolfrac.models.elastic import Constraint, ElasticModel
 from dolfrac.probes import Probe
 from dolfrac.propagation import advance as adv
+from dolfrac.xfem.cut import CutOptions
 from dolfrac.xfem.geometry import Cavity, Crack
 
 BOUNDARY_NAMES = ("left", "right", "bottom", "top")
@@ -91,8 +92,11 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None, md=None) -> Set
              "point_roller_x": (0,), "point_roller_y": (1,)}
     cons = [Constraint(comps[b.type], boundary=ids[b.boundary] if b.boundary else None,
                        point=tuple(b.point) if b.point else None) for b in case.bc]
+    nm = case.numerics
     model = ElasticModel(md, mat, loads, cons, petsc_options=dict(case.solver.petsc_options),
-                         prefix=case.solver.prefix)
+                         prefix=case.solver.prefix, quadrature_degree=nm.quadrature_degree,
+                         tip_radius_factor=nm.tip_radius_factor,
+                         cut_options=CutOptions(nm.tip_levels, nm.tip_grading, nm.cavity_levels))
     cracks = []
     for c in case.crack:
         pts = np.asarray(c.points, float)
@@ -157,8 +161,11 @@ def hydraulic_model(case, setup: Setup):
     def make(kind):
         c = setup.model.contact
         return HydraulicModel(setup.model, Fluid(f.mu, f.C_L), injections, geo, tip=TipCondition(kind, p.tip_distance),
-                              control=p.control, search=SearchSettings(tol=p.dt_tol, accept=max(0.01, p.dt_tol), growth=p.dt_growth),
-                              penalty=c.hf.kN, hf_contact=c.hf, nf_contact=c.nf, proppant=proppant)
+                              control=p.control, search=SearchSettings(tol=p.dt_tol, accept=max(0.01, p.dt_tol),
+                                                                   growth=p.dt_growth),
+                              penalty=c.hf.kN, hf_contact=c.hf, nf_contact=c.nf, proppant=proppant,
+                              residual_aperture=case.numerics.residual_aperture,
+                              stabilization=case.numerics.stabilization)
 
     hm = make("lefm")
     if p.tip_asymptote == "auto":
