@@ -258,10 +258,85 @@ def segment_cavity_hit(p: np.ndarray, q: np.ndarray, cavity: Cavity) -> np.ndarr
     return None if len(t) == 0 else p + t[0] * (q - p)
 
 
+@dataclass(frozen=True)
+class Junction:
+    """Where two cracks meet (paper Fig. 3): a T-junction, the end ``end`` (0: first
+    point, −1: last) of crack ``branch`` lies on the interior of crack ``main``; or an
+    X-junction, ``main`` and ``branch`` cross at an interior point of both (``end`` is
+    None). ``point`` (m) is where; ``side`` (T only) is the sign of φ_main on the
+    branch's side of the main crack (±1). Frozen and compared by value: it is an
+    enrichment instance (``kinds.Junction``) that keeps its identity across steps."""
+
+    kind: str  # "T" or "X"
+    main: int
+    branch: int
+    point: tuple[float, float]
+    end: int | None = None
+    side: float = 0.0
+
+
+def segment_crossings(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray):
+    """Parameters (s, t) of the crossing points a0 + s(a1 − a0) = b0 + t(b1 − b0) of every
+    pair of segments of two polylines (segments a: (na, 2) each end, b: (nb, 2)): arrays
+    (na, nb), NaN where the segments are parallel (no single crossing)."""
+    d, e = a1 - a0, b1 - b0
+    den = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]
+    ab = b0[None] - a0[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (ab[..., 0] * e[None, :, 1] - ab[..., 1] * e[None, :, 0]) / den
+        t = (ab[..., 0] * d[:, None, 1] - ab[..., 1] * d[:, None, 0]) / den
+    par = den == 0.0
+    return np.where(par, np.nan, s), np.where(par, np.nan, t)
+
+
+def crack_junctions(cracks: list[Crack]) -> list[Junction]:
+    """Every junction between the cracks (``Junction``), in a fixed order: T-junctions
+    (a crack end within ``GEOM_TOL``·L of another crack's interior, L the larger of 1 m
+    and the largest coordinate) and X-junctions (two segments crossing at a point
+    interior to both polylines, farther than that from every end). Two crack ends that
+    meet are refused (ValueError naming the cracks: give them as one polyline)."""
+    out = []
+    scale = max([1.0] + [float(np.abs(c.points).max()) for c in cracks])
+    tol = GEOM_TOL * scale
+    for b, cb in enumerate(cracks):
+        for m, cm in enumerate(cracks):
+            if m == b:
+                continue
+            for end in (0, -1):
+                p = cb.points[end]
+                if abs(cm.signed_distance(p[None])[0]) > tol:
+                    continue
+                if min(np.linalg.norm(cm.points[[0, -1]] - p, axis=1)) <= tol:
+                    raise ValueError(f"crack {b}'s end {p.tolist()} meets an end of crack {m}: crack ends may "
+                                     "not meet (give them as one polyline)")
+                inward = cb.points[1 if end == 0 else -2] - p
+                q = p + 0.5 * inward  # a point of the branch off the main crack
+                side = 1.0 if cm.signed_distance(q[None])[0] > 0 else -1.0
+                out.append(Junction("T", m, b, (float(p[0]), float(p[1])), end, side))
+    for a, ca in enumerate(cracks):
+        for b in range(a + 1, len(cracks)):
+            cb = cracks[b]
+            (a0, a1), (b0, b1) = ca.segments, cb.segments
+            s, t = segment_crossings(a0, a1, b0, b1)
+            la, lb = np.linalg.norm(a1 - a0, axis=1), np.linalg.norm(b1 - b0, axis=1)
+            ok = (s * la[:, None] > -tol) & ((1 - s) * la[:, None] > -tol) \
+                & (t * lb[None] > -tol) & ((1 - t) * lb[None] > -tol)
+            seen = []
+            for i, j in zip(*np.nonzero(ok)):
+                x = a0[i] + s[i, j] * (a1[i] - a0[i])
+                ends = np.vstack([ca.points[[0, -1]], cb.points[[0, -1]]])
+                if np.linalg.norm(ends - x, axis=1).min() <= tol or any(np.linalg.norm(x - y) <= tol for y in seen):
+                    continue  # an end on the other crack (a T, above), or a vertex met twice
+                seen.append(x)
+                out.append(Junction("X", a, b, (float(x[0]), float(x[1]))))
+    return out
+
+
 @dataclass
 class Geometry:
     """All discontinuities: cracks (polylines) and cavities. ``penetrated`` maps a
-    (crack, end) pair to the cavity its tip has entered."""
+    (crack, end) pair to the cavity its tip has entered; ``junctions()`` where the
+    cracks meet (derived from the polylines, so a restart or a copy needs nothing more)."""
 
     cracks: list[Crack]
     cavities: list[Cavity] = field(default_factory=list)
@@ -271,6 +346,10 @@ class Geometry:
         """An independent copy (cracks copied; cavities shared: they never change)."""
         cracks = [Crack(c.points.copy(), c.tip_start, c.tip_end, c.kind, list(c.state)) for c in self.cracks]
         return Geometry(cracks, list(self.cavities), dict(self.penetrated))
+
+    def junctions(self) -> list[Junction]:
+        """The T- and X-junctions of the cracks (``crack_junctions``)."""
+        return crack_junctions(self.cracks)
 
     def tips(self) -> list[Tip]:
         """The singular (enriched) tips, in a fixed order."""

@@ -6,7 +6,8 @@ enriches (``node_masks``), what its functions are worth at points (``values``,
 ``gradients``, evaluated in numpy at the quadrature points), on crack facets
 (``facet_functions`` in UFL, ``facet_values`` its numpy twin) and at a node (the
 shift of shifted enrichment). A new kind (the T-junction J) is a new class appended
-to the registry: the space, P and the forms loop over the registry and do not change.
+to the registry: the space, P and the forms loop over the registry and do not change;
+the junction function J of Eq. (7) is one (``Junction``).
 
 The cavity (void) enrichment C(x) of Eq. (7) is the integration domain itself:
 sub-cells inside a cavity are dropped and nodes whose support is all inside a cavity
@@ -23,7 +24,7 @@ import ufl
 
 from dolfrac.xfem import cut
 from dolfrac.xfem.background import Background
-from dolfrac.xfem.geometry import Geometry, Tip
+from dolfrac.xfem.geometry import Geometry, Junction as JunctionPoint, Tip
 from dolfrac.xfem.layout import node_sum
 
 # Tags used on both meshes (boundary ids come from meshing: 1..5).
@@ -122,6 +123,9 @@ class Heaviside(_SignKind):
             for t, tip in enumerate(ctx.tips):
                 if tip.crack == k:
                     ok &= ~tip_nodes[t]
+            for j in ctx.geo.junctions():
+                if j.kind == "T" and j.branch == k:
+                    ok &= ~Junction.candidates(ctx, j)  # J replaces H of the branch there
             for (kc, _end), j in ctx.geo.penetrated.items():
                 if kc == k:
                     ok &= ~Penetration.support_masks(ctx, k, j)
@@ -258,4 +262,88 @@ class TipBranch:
         return np.column_stack([cd[:, 2] * sr, np.zeros((len(x), 3))])
 
 
-REGISTRY: list = [Heaviside(), TipBranch(), Penetration()]
+class Junction(_SignKind):
+    """The junction function J(x) of Eq. (7) where two cracks meet (``geometry.Junction``).
+
+    T-junction (crack b ends on crack m, Fig. 3): J = H_b on b's side of m and 0 beyond
+    it, so J takes 1, −1 and 0 in the three sub-domains of the support; with the
+    Heaviside H_m of the main crack it spans every function constant in them. It
+    replaces H_b at its nodes (H_b would jump along b prolonged beyond m). X-junction
+    (m and b cross): J = H_m H_b, ±1 in the four quadrants, beside H_m and H_b.
+
+    Nodes (the paper's Fig. 3): those whose support is touched by both cracks, nearer to
+    this junction than to any other of the same two cracks, whose support splits into
+    sub-domains that each hold more than ``Heaviside.min_area_fraction`` of its solid
+    area (T: the two sides of b on its side of m; X: the four quadrants), else J would
+    be nearly a combination of 1, H_m (and H_b). The sub-cells of the cut quadrature
+    conform to both crack lines (``cut.subdivide_cell``), so J is constant on each."""
+
+    name = "junction"
+
+    def instances(self, geo: Geometry) -> list[JunctionPoint]:
+        return geo.junctions()
+
+    @staticmethod
+    def regions(ctx: NodeContext, j: JunctionPoint, x: np.ndarray) -> np.ndarray:
+        """Sub-domain index of points x (n, 2): T: 0 beyond the main crack, 1 and 2 on
+        the branch's side with φ_b < 0 and ≥ 0; X: 2·[φ_m ≥ 0] + [φ_b ≥ 0]."""
+        pm = ctx.geo.cracks[j.main].signed_distance(x) >= 0
+        pb = ctx.geo.cracks[j.branch].signed_distance(x) >= 0
+        if j.kind == "T":
+            near = pm == (j.side > 0)
+            return np.where(near, 1 + pb.astype(int), 0)
+        return 2 * pm.astype(int) + pb.astype(int)
+
+    def values(self, ctx: NodeContext, inst: JunctionPoint, x: np.ndarray) -> np.ndarray:
+        r = self.regions(ctx, inst, x)
+        if inst.kind == "T":
+            return np.select([r == 1, r == 2], [-1.0, 1.0], 0.0)[:, None]
+        return np.where((r == 0) | (r == 3), 1.0, -1.0)[:, None]  # H_m H_b
+
+    @staticmethod
+    def candidates(ctx: NodeContext, j: JunctionPoint) -> np.ndarray:
+        """Nodes whose support both cracks touch, nearer to j than to any other junction
+        of the same two cracks (before the area test)."""
+        n = ctx.bg.n_owned
+        both = np.column_stack([ctx.cls.piece[j.main][:n], ctx.cls.piece[j.branch][:n]]).astype(float)
+        s = ctx.sum_over_support(both)
+        ok = (s[:, 0] > 0) & (s[:, 1] > 0)
+        d = np.linalg.norm(ctx.bg.xn - np.asarray(j.point), axis=1)
+        for o in ctx.geo.junctions():
+            if o != j and {o.main, o.branch} == {j.main, j.branch}:
+                ok &= d < np.linalg.norm(ctx.bg.xn - np.asarray(o.point), axis=1)
+        return ok
+
+    def region_areas(self, ctx: NodeContext, j: JunctionPoint, cells: np.ndarray) -> np.ndarray:
+        """Solid area (m²) of each sub-domain (``regions``) in the owned background
+        ``cells``: (len(cells), 3 or 4), from sub-cells conforming to both cracks."""
+        nreg = 3 if j.kind == "T" else 4
+        out = np.zeros((len(cells), nreg))
+        cx = ctx.bg.cells_x(cells)
+        for i, c in enumerate(cells):
+            if ctx.cls.inside[c]:
+                continue
+            lines = cut.crack_lines(ctx.geo.cracks[j.main], cx[i]) + cut.crack_lines(ctx.geo.cracks[j.branch], cx[i])
+            cavs = [cav for q, cav in enumerate(ctx.geo.cavities) if ctx.cls.cavity_cut[q][c]]
+            sub = cut.subdivide_cell(cx[i], lines, [], cavs,
+                                     cut.CutOptions(0, 0.3, cut.CutOptions.cavity_levels if cavs else 0))
+            if len(sub):
+                np.add.at(out[i], self.regions(ctx, j, sub.mean(axis=1)), np.abs(cut.triangle_area(sub)))
+        return out
+
+    def node_masks(self, ctx: NodeContext) -> list[np.ndarray]:
+        n = ctx.bg.n_owned
+        cn = ctx.bg.cell_nodes[:n]
+        masks = []
+        for j in self.instances(ctx.geo):
+            cand = self.candidates(ctx, j)
+            cells = np.nonzero(cand[cn].any(axis=1))[0]
+            areas = np.zeros((n, 3 if j.kind == "T" else 4))
+            areas[cells] = self.region_areas(ctx, j, cells)
+            a = ctx.sum_over_support(areas)
+            split = a[:, 1:] if j.kind == "T" else a
+            masks.append(cand & (split.min(axis=1) > Heaviside.min_area_fraction * a.sum(axis=1)))
+        return masks
+
+
+REGISTRY: list = [Heaviside(), TipBranch(), Penetration(), Junction()]
