@@ -1,5 +1,7 @@
-"""From a validated case to the objects of a run: mesh, elastic model, geometry,
-obstacles, and (fluid-driven) the hydraulic model with its injection points."""
+"""From a validated case to the objects of a run: mesh, elastic model (its loads:
+tractions and pressures on any boundary, meshed holes' walls included, and point
+forces; its constraints), geometry, obstacles, probes, and (fluid-driven) the
+hydraulic model with its injection points."""
 
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ from dolfrac import meshing, xfem
 from dolfrac.forms.contact import HF_TANGENTIAL_FRACTION, ContactLaws, ContactParameters
 from dolfrac.forms.elasticity import Loads, Material
 from dolfrac.models.elastic import Constraint, ElasticModel
+from dolfrac.probes import Probe
 from dolfrac.propagation import advance as adv
 from dolfrac.xfem.geometry import Cavity, Crack
 
@@ -42,13 +45,15 @@ class Timer:
 class Setup:
     """Everything a run needs, built from a case (or in code): the elastic model (with
     the contact laws of the crack faces, ``ElasticModel.contact``), the geometry it
-    starts from, what stops a tip, the tip increment (m) and the step limit."""
+    starts from, what stops a tip, the tip increment (m), the step limit and the probes
+    written at every step (``dolfrac.probes.Probe``)."""
 
     model: ElasticModel
     geometry: xfem.Geometry
     obstacles: adv.Obstacles
     increment: float = 0.0
     max_steps: int = 0
+    probes: tuple = ()
     initial: list = field(default_factory=list)  # the crack polylines the run started from (m)
 
     def __post_init__(self):
@@ -78,8 +83,10 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None, md=None) -> Set
     sxx, syy = (s.sigma_H, s.sigma_h) if s.sigma_H_direction == "x" else (s.sigma_h, s.sigma_H)
     loads = Loads(insitu=-np.diag([sxx, syy]) if (sxx or syy) else None,
                   insitu_boundaries=tuple(ids[b] for b in BOUNDARY_NAMES if b in ids),
-                  tractions={ids[t.boundary]: tuple(t.value) for t in case.traction},
-                  pressures={k: c.pressure for k, c in enumerate(case.crack) if c.kind == "HF" and c.pressure})
+                  tractions={ids[t.boundary]: tuple(t.value) for t in case.traction if t.value is not None},
+                  pressures={k: c.pressure for k, c in enumerate(case.crack) if c.kind == "HF" and c.pressure},
+                  boundary_pressures={ids[t.boundary]: t.pressure for t in case.traction if t.pressure is not None},
+                  point_forces=tuple((tuple(f.point), tuple(f.force)) for f in case.load))
     comps = {"fixed": (0, 1), "roller_x": (0,), "roller_y": (1,), "point_fixed": (0, 1),
              "point_roller_x": (0,), "point_roller_y": (1,)}
     cons = [Constraint(comps[b.type], boundary=ids[b.boundary] if b.boundary else None,
@@ -101,7 +108,8 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None, md=None) -> Set
     p = case.propagation
     model.contact = ContactLaws(nf, hf_contact(case, model))
     return Setup(model, xfem.Geometry(cracks, cavities), obstacles,
-                 p.increment if p else 0.0, p.max_steps if (p and case.kind != "static") else 0)
+                 p.increment if p else 0.0, p.max_steps if (p and case.kind != "static") else 0,
+                 Probe.from_case(case))
 
 
 def nf_contact(case) -> dict[int, ContactParameters]:
@@ -124,6 +132,7 @@ def hf_contact(case, model: ElasticModel) -> ContactParameters:
 def hydraulic_model(case, setup: Setup):
     """The hydraulic model of a fluid-driven case: every HF crack, fed at the injection
     point (errors name the case field)."""
+    from dolfrac.forms.proppant import Proppant
     from dolfrac.models.hydraulic import Fluid, HydraulicModel, Km
     from dolfrac.models.injection import Injection, Schedule
     from dolfrac.propagation.asymptote import TipCondition
@@ -132,19 +141,24 @@ def hydraulic_model(case, setup: Setup):
     p, f = case.propagation, case.fluid
     geo = setup.geometry
     injections = []
-    for path, name, point, times, rates, end in case.injections():
+    for i, (path, name, point, times, rates, end) in enumerate(case.injections()):
         x = np.asarray(point, float)
         on = [k for k, c in enumerate(geo.cracks) if c.kind == "HF" and abs(c.signed_distance(x[None])[0]) < 1e-9]
+        if case.stage:  # a stage pumps its own crack
+            on = [k for k in on if k == case.stage[i].crack]
         where = "fluid.injection_point" if path == "fluid" else f"{path}.point"
         if not on:
             raise RunError(f"{where}: {x.tolist()} is not on an HF crack (give a point of a [[crack]] polyline)")
         injections.append(Injection(name, tuple(x), on[0], Schedule(tuple(times), tuple(rates), end)))
 
+    pp = case.proppant
+    proppant = Proppant(pp.concentration, pp.packing, pp.stiffness)
+
     def make(kind):
         c = setup.model.contact
         return HydraulicModel(setup.model, Fluid(f.mu, f.C_L), injections, geo, tip=TipCondition(kind, p.tip_distance),
                               control=p.control, search=SearchSettings(tol=p.dt_tol, accept=max(0.01, p.dt_tol)),
-                              penalty=c.hf.kN, hf_contact=c.hf, nf_contact=c.nf)
+                              penalty=c.hf.kN, hf_contact=c.hf, nf_contact=c.nf, proppant=proppant)
 
     hm = make("lefm")
     if p.tip_asymptote == "auto":
