@@ -1213,7 +1213,7 @@ def crossing_cracks(case) -> list[tuple[int, int, int, int]]:
     """Pairs of cracks that cross or touch (a segment of one crosses a segment of the
     other, or comes within the point tolerance of the case checks, e.g. one crack's end
     on another): ``(i, j, segment of crack i, segment of crack j)`` with i < j, one per
-    pair. Junctions are not supported yet; relax this check where they are."""
+    pair. ``junction_issues`` says which of them are junctions the model takes."""
     tol = _Domain(case.domain_bounds(), case.mesh.holes()).tol
     polylines = [np.asarray(c.points, dtype=float) for c in case.crack]
     lo = [p.min(axis=0) - tol for p in polylines]
@@ -1225,6 +1225,33 @@ def crossing_cracks(case) -> list[tuple[int, int, int, int]]:
                 pair = _meeting_segments(polylines[i], polylines[j], tol)
                 if pair is not None:
                     out.append((i, j, *pair))
+    return out
+
+
+def junction_issues(case, i: int, j: int, si: int, sj: int) -> list[tuple[tuple, str]]:
+    """Why cracks i < j, which meet at segments si, sj (``crossing_cracks``), cannot be
+    modelled, as (location, message) pairs (none for a T- or X-junction, ``xfem.geometry
+    .crack_junctions``): ends that meet, cracks that touch or overlap without a junction
+    point, and junctions more acute than ``MIN_JUNCTION_DEG`` (the sub-domains of the
+    junction enrichment J of Eq. (7) would be slivers a few cells long)."""
+    from dolfrac.xfem.geometry import MIN_JUNCTION_DEG, Crack as GeoCrack, crack_junctions, junction_angle
+
+    where = f"segment {sj} of crack[{j}] meets segment {si} of crack[{i}]"
+    cracks = [GeoCrack(np.asarray(case.crack[k].points, float)) for k in (i, j)]
+    try:
+        found = crack_junctions(cracks)
+    except ValueError:
+        return [(("crack", j), f"an end of crack[{j}] meets an end of crack[{i}] ({where}): crack ends may not "
+                               f"meet (give them as one polyline)")]
+    if not found:
+        return [(("crack", j), f"touches or overlaps crack[{i}] without crossing it or ending on it ({where}): "
+                               f"move it apart, or end it exactly on crack[{i}] (a T-junction)")]
+    out = []
+    for jn in found:
+        angle = junction_angle(cracks, jn)
+        if angle < MIN_JUNCTION_DEG:
+            out.append((("crack", j, "points"), f"meets crack[{i}] at {_pt(jn.point)} at {angle:.1f}°: junctions "
+                                                f"more acute than {MIN_JUNCTION_DEG:g}° are not modelled"))
     return out
 
 
@@ -1444,10 +1471,7 @@ class Case(_Section):
             issues.append((("crack",), f"the cracks have {total} points in total; at most "
                                        f"{MAX_CRACK_POINTS} are allowed"))
         else:
-            issues += [(("crack", j), f"crosses or touches crack[{i}] (segment {sj} of crack[{j}] "
-                                      f"meets segment {si} of crack[{i}]): crossing cracks and "
-                                      f"junctions are not supported yet")
-                       for i, j, si, sj in crossing_cracks(self)]
+            issues += [issue for i, j, si, sj in crossing_cracks(self) for issue in junction_issues(self, i, j, si, sj)]
         # Cavities: inside the domain, away from the wellbore and from each other.
         x0, y0, x1, y1 = domain.bounds
         for i, cav in enumerate(self.cavity):

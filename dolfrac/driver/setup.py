@@ -17,7 +17,7 @@ from dolfrac.forms.elasticity import Loads, Material
 from dolfrac.models.elastic import Constraint, ElasticModel
 from dolfrac.probes import Probe
 from dolfrac.propagation import advance as adv
-from dolfrac.xfem.geometry import Cavity, Crack
+from dolfrac.xfem.geometry import Cavity, Crack, close_t_ends
 
 BOUNDARY_NAMES = ("left", "right", "bottom", "top")
 HF_PENALTY_FACTOR = 100.0  # default normal penalty of closed HF faces: k_N = 100 E'/h_min (Pa/m)
@@ -101,6 +101,7 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None, md=None) -> Set
         for e, flag in ((0, cracks[-1].tip_start), (1, cracks[-1].tip_end)):
             # natural fractures do not grow (their tips have SIFs, but no propagation)
             cracks[-1].state[e] = ("natural" if c.kind == "NF" else "active") if flag else "none"
+    close_t_ends(cracks)
     cavities = [Cavity(np.asarray(c.center, float), *c.axes, np.radians(c.angle_deg)) for c in case.cavity]
     nf = nf_contact(case)
     obstacles = adv.Obstacles(md.bounds, list(md.holes), cavities,

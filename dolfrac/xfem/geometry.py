@@ -276,29 +276,57 @@ class Junction:
     side: float = 0.0
 
 
+MIN_JUNCTION_DEG = 15.0  # smallest angle between two cracks at a junction (degrees)
+_PAIR_BLOCK = 1 << 20  # segment pairs tested at once (bounding boxes)
+
+
+def _candidate_pairs(a0, a1, b0, b1, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Indices (i, j) of the segment pairs of two polylines whose bounding boxes, grown
+    by ``tol`` (m), overlap; in blocks of ``_PAIR_BLOCK`` pairs (long polylines)."""
+    alo, ahi = np.minimum(a0, a1) - tol, np.maximum(a0, a1) + tol
+    blo, bhi = np.minimum(b0, b1), np.maximum(b0, b1)
+    rows = max(1, _PAIR_BLOCK // len(b0))
+    out_i, out_j = [], []
+    for start in range(0, len(a0), rows):
+        blk = slice(start, start + rows)
+        i, j = np.nonzero(np.all((alo[blk, None] <= bhi[None]) & (blo[None] <= ahi[blk, None]), axis=2))
+        out_i.append(i + start)
+        out_j.append(j)
+    return np.concatenate(out_i), np.concatenate(out_j)
+
+
 def segment_crossings(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray):
-    """Parameters (s, t) of the crossing points a0 + s(a1 − a0) = b0 + t(b1 − b0) of every
-    pair of segments of two polylines (segments a: (na, 2) each end, b: (nb, 2)): arrays
-    (na, nb), NaN where the segments are parallel (no single crossing)."""
+    """Parameters (s, t) of the crossing points a0 + s(a1 − a0) = b0 + t(b1 − b0) of
+    segment pairs (each (n, 2)): arrays (n,), NaN where the segments are parallel."""
     d, e = a1 - a0, b1 - b0
-    den = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]
-    ab = b0[None] - a0[:, None]
+    den = d[:, 0] * e[:, 1] - d[:, 1] * e[:, 0]
+    ab = b0 - a0
     with np.errstate(divide="ignore", invalid="ignore"):
-        s = (ab[..., 0] * e[None, :, 1] - ab[..., 1] * e[None, :, 0]) / den
-        t = (ab[..., 0] * d[:, None, 1] - ab[..., 1] * d[:, None, 0]) / den
+        s = (ab[:, 0] * e[:, 1] - ab[:, 1] * e[:, 0]) / den
+        t = (ab[:, 0] * d[:, 1] - ab[:, 1] * d[:, 0]) / den
     par = den == 0.0
     return np.where(par, np.nan, s), np.where(par, np.nan, t)
 
 
-def crack_junctions(cracks: list[Crack]) -> list[Junction]:
-    """Every junction between the cracks (``Junction``), in a fixed order: T-junctions
-    (a crack end within ``GEOM_TOL``·L of another crack's interior, L the larger of 1 m
-    and the largest coordinate) and X-junctions (two segments crossing at a point
-    interior to both polylines, farther than that from every end). Two crack ends that
-    meet are refused (ValueError naming the cracks: give them as one polyline)."""
+def segment_direction(crack: Crack, x: np.ndarray) -> np.ndarray:
+    """Unit direction of the segment of ``crack`` nearest to the point x (2,)."""
+    a, b = crack.segments
+    ab = b - a
+    t = np.clip(np.einsum("sk,sk->s", x - a, ab) / np.einsum("sk,sk->s", ab, ab), 0.0, 1.0)
+    i = int(np.argmin(np.linalg.norm(a + t[:, None] * ab - x, axis=1)))
+    return ab[i] / np.linalg.norm(ab[i])
+
+
+def junction_angle(cracks: list[Crack], j: Junction) -> float:
+    """Angle (degrees, 0..90) between the two cracks of junction ``j`` at its point."""
+    x = np.asarray(j.point)
+    d, e = (segment_direction(cracks[k], x) for k in (j.main, j.branch))
+    return float(np.degrees(np.arcsin(min(1.0, abs(d[0] * e[1] - d[1] * e[0])))))
+
+
+def _t_junctions(cracks: list[Crack], tol: float) -> list[Junction]:
+    """T-junctions: a crack end within ``tol`` (m) of another crack's interior."""
     out = []
-    scale = max([1.0] + [float(np.abs(c.points).max()) for c in cracks])
-    tol = GEOM_TOL * scale
     for b, cb in enumerate(cracks):
         for m, cm in enumerate(cracks):
             if m == b:
@@ -314,23 +342,56 @@ def crack_junctions(cracks: list[Crack]) -> list[Junction]:
                 q = p + 0.5 * inward  # a point of the branch off the main crack
                 side = 1.0 if cm.signed_distance(q[None])[0] > 0 else -1.0
                 out.append(Junction("T", m, b, (float(p[0]), float(p[1])), end, side))
+    return out
+
+
+def _x_junctions(cracks: list[Crack], tol: float) -> list[Junction]:
+    """X-junctions: two segments crossing at a point interior to both polylines,
+    farther than ``tol`` (m) from every crack end."""
+    out = []
     for a, ca in enumerate(cracks):
         for b in range(a + 1, len(cracks)):
             cb = cracks[b]
             (a0, a1), (b0, b1) = ca.segments, cb.segments
-            s, t = segment_crossings(a0, a1, b0, b1)
-            la, lb = np.linalg.norm(a1 - a0, axis=1), np.linalg.norm(b1 - b0, axis=1)
-            ok = (s * la[:, None] > -tol) & ((1 - s) * la[:, None] > -tol) \
-                & (t * lb[None] > -tol) & ((1 - t) * lb[None] > -tol)
+            i, j = _candidate_pairs(a0, a1, b0, b1, tol)
+            s, t = segment_crossings(a0[i], a1[i], b0[j], b1[j])
+            la, lb = np.linalg.norm(a1 - a0, axis=1)[i], np.linalg.norm(b1 - b0, axis=1)[j]
+            ok = (s * la > -tol) & ((1 - s) * la > -tol) & (t * lb > -tol) & ((1 - t) * lb > -tol)
+            ends = np.vstack([ca.points[[0, -1]], cb.points[[0, -1]]])
             seen = []
-            for i, j in zip(*np.nonzero(ok)):
-                x = a0[i] + s[i, j] * (a1[i] - a0[i])
-                ends = np.vstack([ca.points[[0, -1]], cb.points[[0, -1]]])
+            for n in np.nonzero(ok)[0]:
+                x = a0[i[n]] + s[n] * (a1[i[n]] - a0[i[n]])
                 if np.linalg.norm(ends - x, axis=1).min() <= tol or any(np.linalg.norm(x - y) <= tol for y in seen):
-                    continue  # an end on the other crack (a T, above), or a vertex met twice
+                    continue  # an end on the other crack (a T), or a vertex met twice
                 seen.append(x)
                 out.append(Junction("X", a, b, (float(x[0]), float(x[1]))))
     return out
+
+
+def crack_junctions(cracks: list[Crack]) -> list[Junction]:
+    """Every junction between the cracks (``Junction``), in a fixed order: T-junctions
+    (a crack end within ``GEOM_TOL``·L of another crack's interior, L the larger of 1 m
+    and the largest coordinate) and X-junctions (two segments crossing at a point
+    interior to both polylines, farther than that from every end). Two crack ends that
+    meet are refused (ValueError naming the cracks: give them as one polyline)."""
+    scale = max([1.0] + [float(np.abs(c.points).max()) for c in cracks])
+    tol = GEOM_TOL * scale
+    return _t_junctions(cracks, tol) + _x_junctions(cracks, tol)
+
+
+def close_t_ends(cracks: list[Crack], state: str = "junction") -> list[Junction]:
+    """Make every crack end that lies on another crack (a T-junction) a non-tip with
+    ``state``: it is not singular, the junction enrichment J spans the field there.
+    Returns the T-junctions."""
+    ts = [j for j in crack_junctions(cracks) if j.kind == "T"]
+    for j in ts:
+        c = cracks[j.branch]
+        if j.end == 0:
+            c.tip_start = False
+        else:
+            c.tip_end = False
+        c.state[0 if j.end == 0 else 1] = state
+    return ts
 
 
 @dataclass

@@ -18,6 +18,7 @@ dependent on u_I on the solid part, so none is added.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import ufl
@@ -53,6 +54,11 @@ class NodeContext:
     tips: list[Tip]
     tip_h: list[float]  # size √(2·area) of each tip's cell (m)
     tip_radius_factor: float = 2.0  # tip enrichment radius / tip_h (0: tip cell only)
+
+    @cached_property
+    def junctions(self) -> list[JunctionPoint]:
+        """The junctions of the cracks (``Geometry.junctions``), found once per space."""
+        return self.geo.junctions()
 
     def sum_over_support(self, values: np.ndarray) -> np.ndarray:
         return node_sum(self.bg.imap, self.bg.cell_nodes[: self.bg.n_owned], values)
@@ -125,7 +131,7 @@ class Heaviside(_SignKind):
             for t, tip in enumerate(ctx.tips):
                 if tip.crack == k:
                     ok &= ~tip_nodes[t]
-            for j in ctx.geo.junctions():
+            for j in ctx.junctions:
                 if j.kind == "T" and j.branch == k:
                     ok &= ~Junction.candidates(ctx, j)  # J replaces H of the branch there
             for (kc, _end), j in ctx.geo.penetrated.items():
@@ -311,7 +317,7 @@ class Junction(_SignKind):
         s = ctx.sum_over_support(both)
         ok = (s[:, 0] > 0) & (s[:, 1] > 0)
         d = np.linalg.norm(ctx.bg.xn - np.asarray(j.point), axis=1)
-        for o in ctx.geo.junctions():
+        for o in ctx.junctions:
             if o != j and {o.main, o.branch} == {j.main, j.branch}:
                 ok &= d < np.linalg.norm(ctx.bg.xn - np.asarray(o.point), axis=1)
         return ok
@@ -337,7 +343,7 @@ class Junction(_SignKind):
         n = ctx.bg.n_owned
         cn = ctx.bg.cell_nodes[:n]
         masks = []
-        for j in self.instances(ctx.geo):
+        for j in ctx.junctions:
             cand = self.candidates(ctx, j)
             cells = np.nonzero(cand[cn].any(axis=1))[0]
             areas = np.zeros((n, 3 if j.kind == "T" else 4))
