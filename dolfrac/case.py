@@ -626,13 +626,17 @@ class Mesh(_Section):
 
 
 class Material(_Section):
-    """``[material]``: linear elastic rock and its fracture toughness."""
+    """``[material]``: linear elastic rock, its fracture toughness and its tensile
+    strength T0 (Pa, the HF–NF crossing criterion: an HF crosses an NF where the stress
+    normal to its plane reaches T0 before the NF slips)."""
 
     UNIT_KEYS = {"E_GPa": ("E", "1e9", "GPa", "Pa"),
-                 "K_IC_MPa_sqrtm": ("K_IC", "1e6", "MPa·m^½", "Pa·m^½")}
+                 "K_IC_MPa_sqrtm": ("K_IC", "1e6", "MPa·m^½", "Pa·m^½"),
+                 "T0_MPa": ("T0", "1e6", "MPa", "Pa")}
     E: Positive
     nu: Annotated[Num, Field(ge=0, lt=0.5)]
     K_IC: NonNegative = 1e6
+    T0: NonNegative = 0.0
     plane: Literal["strain", "stress"] = "strain"
 
     @property

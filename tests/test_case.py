@@ -416,17 +416,23 @@ def test_crack_point_limits():
     assert f"crack: the cracks have 12000 points in total; at most {MAX_CRACK_POINTS}" in msg
 
 
-@pytest.mark.parametrize("second, meets", [
-    ([[0.0, -1.0], [0.0, 1.0]], "segment 0 of crack[1] meets segment 0 of crack[0]"),   # X
-    ([[0.0, 0.0], [0.0, 1.0]], "segment 0 of crack[1] meets segment 0 of crack[0]"),    # T: end on it
-    ([[2.0, 0.5], [1.0, 0.0]], "segment 0 of crack[1] meets segment 0 of crack[0]"),    # end to end
-    ([[0.5, 0.0], [2.0, 0.0]], "segment 0 of crack[1] meets segment 0 of crack[0]"),    # overlapping
-    ([[1.5, 1.0], [1.5, 0.5], [-0.5, -0.5], [-0.5, -1.0]], "segment 1 of crack[1]"),     # kinked
+@pytest.mark.parametrize("second, message", [
+    ([[2.0, 0.5], [1.0, 0.0]], "an end of crack[1] meets an end of crack[0] (segment 0 of crack[1] meets segment 0"),
+    ([[0.5, 0.0], [2.0, 0.0]], "crack[1].points: meets crack[0] at (0.5, 0.0) at 0.0°: junctions more acute"),  # overlap
+    ([[-0.5, -0.1], [0.5, 0.1]], "crack[1].points: meets crack[0] at (0.0, 0.0) at 11.3°: junctions more acute than 15°"),
 ])
-def test_crossing_or_touching_cracks_are_refused(second, meets):
-    msg = error_of(edited(griffith, lambda d: d["crack"].append({"points": second})))
-    assert f"crack[1]: crosses or touches crack[0] ({meets}" in msg
-    assert "crossing cracks and junctions are not supported yet" in msg
+def test_cracks_that_meet_without_a_junction_are_refused(second, message):
+    assert message in error_of(edited(griffith, lambda d: d["crack"].append({"points": second})))
+
+
+@pytest.mark.parametrize("second", [
+    [[0.0, -1.0], [0.0, 1.0]],                               # X
+    [[0.0, 0.0], [0.0, 1.0]],                                # T: an end on it
+    [[1.5, 1.0], [1.5, 0.5], [-0.5, -0.5], [-0.5, -1.0]],    # kinked, crossing it (X)
+])
+def test_junctions_are_accepted(second):
+    case = parse_case(edited(griffith, lambda d: d["crack"].append({"points": second})))
+    assert len(crossing_cracks(case)) == 1
 
 
 def test_cracks_apart_are_accepted():
@@ -439,9 +445,9 @@ def test_crossing_check_is_vectorised():
     a, b = np.c_[x, 0.3 * np.sin(5 * x)], np.c_[x, 0.3 * np.sin(5 * x) + 0.61]
     t0 = time.perf_counter()
     parse_case(edited(griffith, lambda d: d.update(crack=[{"points": a.tolist()}, {"points": b.tolist()}])))
-    b[2500, 1] = 0.0  # one point of crack 1 pulled down across crack 0
-    msg = error_of(edited(griffith, lambda d: d.update(crack=[{"points": a.tolist()}, {"points": b.tolist()}])))
-    assert "crack[1]: crosses or touches crack[0] (segment 2499 of crack[1]" in msg
+    b[2500, 1] = 0.0  # one point of crack 1 pulled down across crack 0: two X-junctions
+    case = parse_case(edited(griffith, lambda d: d.update(crack=[{"points": a.tolist()}, {"points": b.tolist()}])))
+    assert [c[:3] for c in crossing_cracks(case)] == [(0, 1, 2499)]
     assert time.perf_counter() - t0 < 5.0
 
 

@@ -306,12 +306,12 @@ def test_petsc_options_from_the_command_line_over_the_case_file(tmp_path, driver
 
 
 GOOD = BAD.replace("E = -3e9", "E = 3e9")
-CROSSING = "[[crack]]\npoints = [[-1.0, 0.0], [1.0, 0.0]]\n[[crack]]\npoints = [[0.0, -1.0], [0.0, 1.0]]\n"
+MEETING = "[[crack]]\npoints = [[-1.0, 0.0], [1.0, 0.0]]\n[[crack]]\npoints = [[1.0, 0.0], [1.0, 1.0]]\n"
 
 
 @pytest.mark.parametrize("make, expected", [
     (lambda p: os.mkfifo(p), "is not a regular file"),  # no writer: reading it would block
-    (lambda p: p.write_text(GOOD + CROSSING), "crack[1]: crosses or touches crack[0]"),
+    (lambda p: p.write_text(GOOD + MEETING), "crack[1]: an end of crack[1] meets an end of crack[0]"),
     (lambda p: p.write_text(GOOD.replace("h = 0.5", "h = 1e-5")), "mesh: the mesh would have about"),
 ])
 def test_hostile_case_files_in_a_subprocess(tmp_path, make, expected):

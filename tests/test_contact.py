@@ -42,8 +42,9 @@ def test_coulomb_law_in_numpy():
 
 
 def test_a_tip_that_reaches_a_natural_fracture_is_arrested():
-    """The new segment would cross the NF: the tip stays (no zero-length segment), its
-    state is "arrested"; without the NF it advances."""
+    """The new segment would cross the NF and nothing decides a crossing: the crack ends
+    on the NF (a T-junction), no longer a tip, state "arrested"; short of it the tip
+    advances."""
     hf = Crack(np.array([[-1.0, 0.0], [0.0, 0.0]]), tip_start=False, tip_end=True)
     hf.state[0] = "none"
     nf = Crack(np.array([[0.1, -0.5], [0.1, 0.5]]), tip_start=True, tip_end=True, kind="NF")
@@ -52,8 +53,8 @@ def test_a_tip_that_reaches_a_natural_fracture_is_arrested():
     tip = [t for t in geo.tips() if t.crack == 0]
     sifs = [{"KI": 1e6, "KII": 0.0}]
     kinks = adv.advance_tips(geo, tip, sifs, np.array([0.2]), obs, [0.05])
-    assert kinks == {} and hf.state[1] == "arrested"
-    assert len(hf.points) == 2 and np.allclose(hf.points[-1], [0.0, 0.0])
+    assert kinks == {} and hf.state[1] == "arrested" and not hf.tip_end
+    assert len(hf.points) == 3 and np.allclose(hf.points[-1], [0.1, 0.0])
     assert adv.advance(np.zeros(2), np.array([1.0, 0.0]), 0.0, 0.05, obs, 0.01)[1] == "active"  # short of it
     assert adv.segment_polyline_hit(np.zeros(2), np.array([0.2, 0.0]), nf.points) == pytest.approx(0.5)
 
@@ -161,26 +162,29 @@ def test_closed_hf_faces_carry_contact_and_friction(tmp_path):
 
 def test_quasi_static_tip_is_arrested_at_a_natural_fracture(tmp_path):
     """An edge HF grows under tension towards an NF across its path: the step whose
-    segment would reach the NF leaves the tip where it is, "arrested", and the run
-    stops saying why; every step wrote its contact CSV (the NF is open: no traction)."""
+    segment reaches the NF decides (extended Renshaw–Pollard: with T0 = 5 MPa the NF,
+    open, slips long before the crossing load) to arrest it there, a T-junction, and
+    the run stops saying why (with T0 = 0 the remote tension alone would cross it);
+    every step wrote its contact CSV (the NF is open: no traction)."""
     from dolfrac import driver, io
 
     case = {"case": {"name": "arrest", "kind": "propagation"},
             "mesh": {"generator": "plate", "params": {"width": 4.0, "height": 4.0, "h": 0.2,
                                                       "refine": [{"box": [-2.0, -0.6, 0.4, 0.6], "h": 0.05,
                                                                   "width": 0.5}]}},
-            "material": {"E": 20e9, "nu": 0.2},
+            "material": {"E": 20e9, "nu": 0.2, "T0": 5e6},
             "traction": [{"boundary": "top", "value": [0.0, 1e6]}],
             "bc": [{"boundary": "bottom", "type": "roller_y"}, {"type": "point_fixed", "point": [0.0, -2.0]}],
             "crack": [{"points": [[-2.0, 0.0], [-0.55, 0.0]]},
                       {"kind": "NF", "points": [[0.0, -0.5], [0.0, 0.5]], "phi_f_deg": 30.0, "kN": 1e13, "kT": 1e13}],
             "propagation": {"increment": 0.2, "max_steps": 6}, "output": {"xdmf": False, "figure": False}}
     summary = driver.run_case(parse_case(case), tmp_path, progress=False)
-    assert summary["stop_reason"].startswith("no active tip: 1 arrested (an arrested tip reached a natural fracture")
+    assert summary["stop_reason"].startswith("no active tip: 1 arrested (an arrested tip ends on a natural fracture")
     tip = [t for t in summary["tips"] if t["crack"] == 0][0]
-    assert tip["state"] == "arrested" and -0.2 < tip["position"][0] < 0.0
+    assert tip["state"] == "arrested" and abs(tip["position"][0]) < 1e-12
+    assert [d["decision"] for d in summary["junctions"]["decisions"]] == ["arrest"]
     rows = io.read_table(tmp_path / "tips.csv")
-    assert [r["state"] for r in rows if r["crack"] == 0][-1] == "arrested"
+    assert [r["decision"] for r in io.read_table(tmp_path / "junctions.csv")] == ["arrest"]
     last = int(rows[-1]["step"])
     assert all((tmp_path / "steps" / f"contact_{k:04d}.csv").exists() for k in range(last + 1))
     assert {r["state"] for r in io.read_table(tmp_path / "steps" / f"contact_{last:04d}.csv")} == {"open"}

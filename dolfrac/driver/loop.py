@@ -11,8 +11,10 @@ Every kind of run is the same loop over steps; only the step strategy differs
 4. stop if there is a reason (``stop_reason`` in summary.json: step limit, no active
    tip, arrested, past the cavities, failed: ...);
 5. advance the tips the strategy says (``advance.advance_tips``: kink direction of
-   Eq. (18), cut at cavities, boundaries and holes, moved off mesh edges), keep what
-   the next step needs, and save the restart state of the next step.
+   Eq. (18), cut at cavities, boundaries and holes, at a natural fracture crossed or
+   arrested by the extended Renshaw–Pollard criterion with the stresses of this step,
+   ``propagation.crossing``, every decision a row of junctions.csv), moved off mesh
+   edges), keep what the next step needs, and save the restart state of the next step.
 
 ``steps/state_XXXX.json`` (+ ``.npz`` arrays) is everything step XXXX starts from: the
 geometry, the strategy's state (the fluid state, the last Δt, the previous solution),
@@ -37,21 +39,22 @@ from dolfrac.propagation import advance as adv
 from dolfrac.solver import SolveError
 
 STATE_VERSION = 2
-ARRESTED = (" (an arrested tip reached a natural fracture and stays there: HF–NF junctions and crossing are not "
-            "modelled yet)")
+ARRESTED = (" (an arrested tip ends on a natural fracture, a T-junction: the extended Renshaw–Pollard decision "
+            "is in junctions.csv)")
 
 
 class Recorder:
-    """The outputs of a run: rows kept in memory (``tip_rows``, ``step_rows``) and, with
-    an output folder, tips.csv, pressure.csv, steps/sifs_XXXX.csv, steps/contact_XXXX.csv
+    """The outputs of a run: rows kept in memory (``tip_rows``, ``step_rows``,
+    ``junction_rows``: the crossing decisions) and, with an output folder, tips.csv,
+    pressure.csv, junctions.csv, steps/sifs_XXXX.csv, steps/contact_XXXX.csv
     (the contact state of every crack facet with contact, ``io.contact_rows``), the probes
     of the set-up (steps/probes_XXXX.csv, ``dolfrac.probes``), the ParaView series and the
     restart states."""
 
     def __init__(self, out_dir: Path | None, setup: Setup, strategy, writer=None, comm=MPI.COMM_WORLD,
-                 previous: tuple[list, list] = ([], [])):
+                 previous: tuple[list, list, list] = ([], [], [])):
         self.out, self.setup, self.strategy, self.writer, self.comm = out_dir, setup, strategy, writer, comm
-        self.tip_rows, self.step_rows = list(previous[0]), list(previous[1])
+        self.tip_rows, self.step_rows, self.junction_rows = (list(p) for p in previous)
         self.last: Solved | None = None
 
     def step(self, s: Solved, lengths: np.ndarray, corrections: int, timer: Timer) -> None:
@@ -93,6 +96,14 @@ class Recorder:
         if self.writer is not None:
             self.writer.write(s.state, s.step, st.time(s))
         timer.add("output", time.perf_counter() - t0)
+
+    def decision(self, d) -> None:
+        """Record a crossing decision (``crossing.Decision``) and rewrite junctions.csv."""
+        self.junction_rows.append(d.row())
+        if self.out is not None:
+            from dolfrac import io as dio
+
+            dio.write_table(self.out / "junctions.csv", self.junction_rows)
 
     def save_state(self, step: int, kinks: dict, corrections: int) -> None:
         """The restart state of step ``step`` (what it starts from)."""
@@ -169,12 +180,39 @@ def loop(setup: Setup, strategy, recorder: Recorder, timer: Timer | None = None,
         if reason is not None:
             return reason
         t0 = time.perf_counter()
-        kinks = adv.advance_tips(geo, s.es.tips, s.sifs, lengths, setup.obstacles, s.es.tip_h, bg=setup.model.bg)
+        kinks = adv.advance_tips(geo, s.es.tips, s.sifs, lengths, setup.obstacles, s.es.tip_h, bg=setup.model.bg,
+                                 cross=_crossing(setup, s, recorder))
         timer.add("advance", time.perf_counter() - t0)
         strategy.carry(s)
         s.destroy()
         step += 1
         recorder.save_state(step, kinks, corrections)
+
+
+def _crossing(setup: Setup, s: Solved, recorder: Recorder):
+    """The crossing decision of the tips of solved step ``s`` (``advance.advance_tips``'s
+    ``cross``): extended Renshaw–Pollard with the stress of ``s`` at the intersection
+    (``propagation.crossing.decide``; the NF's φ_f and c_f, the rock's T0), recorded.
+    Collective: every rank takes the same decision (the stress samples of all ranks)."""
+    from dolfrac.models.elastic import cell_stresses, stress_at
+    from dolfrac.propagation.crossing import decide
+    from dolfrac.xfem.geometry import segment_direction
+
+    model = setup.model
+    lam = s.record.get("load_factor", 1.0) if isinstance(s.record, dict) else 1.0
+
+    def cross(t: int, x: np.ndarray, d: np.ndarray, k: int) -> bool:
+        samples = tuple(np.concatenate(s.es.comm.allgather(a)) for a in cell_stresses(model, s.state))
+        sigma = stress_at(model, s.state, x[None], samples)[0]
+        law = model.contact.nf[k]
+        tip, sif = s.es.tips[t], s.sifs[t]
+        dec = decide(s.step, tip, x, d, k, segment_direction(setup.geometry.cracks[k], x), sigma,
+                     sif["KI"], sif["KII"], lam if np.isfinite(lam) else 1.0, float(np.tan(law.phi_f)), law.c_f,
+                     setup.tensile_strength)
+        recorder.decision(dec)
+        return dec.decision == "cross"
+
+    return cross
 
 
 def _timings(timer: Timer, s: Solved) -> None:
@@ -190,7 +228,7 @@ def _stop(setup: Setup, s: Solved, step: int, on_step) -> str | None:
         if reason:
             return reason
     geo = setup.geometry
-    states = [c.state[e] for c in geo.cracks for e in (0, 1) if c.state[e] not in ("none", "natural")]
+    states = [c.state[e] for c in geo.cracks for e in (0, 1) if c.state[e] not in ("none", "natural", "junction")]
     if states and all(x == "propped" for x in states):
         return None  # a staged run: its strategy ends it once the last stage has closed
     if not any(x == "active" for x in states):
@@ -204,17 +242,18 @@ def _stop(setup: Setup, s: Solved, step: int, on_step) -> str | None:
     return None
 
 
-def previous_rows(out_dir: Path, step: int) -> tuple[list[dict], list[dict]]:
-    """The tips.csv and pressure.csv rows of steps < ``step`` (a restart recomputes ``step``)."""
+def previous_rows(out_dir: Path, step: int) -> tuple[list[dict], list[dict], list[dict]]:
+    """The tips.csv, pressure.csv and junctions.csv rows of steps < ``step`` (a restart
+    recomputes ``step``)."""
     out = []
-    for name in ("tips.csv", "pressure.csv"):
+    for name in ("tips.csv", "pressure.csv", "junctions.csv"):
         path = out_dir / name
         rows = []
         if path.exists():
             with open(path) as f:
                 rows = [r for r in csv.DictReader(f) if int(r["step"]) < step]
         out.append(rows)
-    return out[0], out[1]
+    return out[0], out[1], out[2]
 
 
 def failure(exc: SolveError, recorder: Recorder, out_dir) -> str:

@@ -55,6 +55,7 @@ class Setup:
     max_steps: int = 0
     probes: tuple = ()
     initial: list = field(default_factory=list)  # the crack polylines the run started from (m)
+    tensile_strength: float = 0.0  # T0 of the rock (Pa), for the HF–NF crossing criterion
 
     def __post_init__(self):
         if not self.initial:
@@ -110,7 +111,7 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None, md=None) -> Set
     model.contact = ContactLaws(nf, hf_contact(case, model))
     return Setup(model, xfem.Geometry(cracks, cavities), obstacles,
                  p.increment if p else 0.0, p.max_steps if (p and case.kind != "static") else 0,
-                 Probe.from_case(case))
+                 Probe.from_case(case), tensile_strength=case.material.T0)
 
 
 def nf_contact(case) -> dict[int, ContactParameters]:

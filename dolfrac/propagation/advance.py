@@ -3,9 +3,11 @@
 A tip advances by a given length in its kinked direction (``advance``); a new segment
 that leaves the solid is cut where it does: at a level-set cavity the tip penetrates
 (Eq. (9) enrichment from then on), at the outer boundary or a meshed hole it leaves
-the domain (``grow`` records the state). A new segment that would reach a natural
-fracture is not taken: the tip stays where it is, "arrested" (the HF–NF junction and
-the crossing criterion are not modelled yet).
+the domain (``grow`` records the state). A new segment that reaches a natural
+fracture is cut there and the crossing decision is taken (``crossing``: extended
+Renshaw–Pollard with the stresses of the solution): the HF crosses (it continues one
+increment past the NF on its line: an X-junction) or is arrested (its end is the
+intersection point, no longer a tip: a T-junction).
 """
 
 from dataclasses import dataclass, field
@@ -69,7 +71,7 @@ def _exit_parameter(p: np.ndarray, q: np.ndarray, obs: Obstacles) -> tuple[float
     for k, pts in obs.natural.items():
         t = segment_polyline_hit(p, q, pts)
         if t < best[0]:
-            best = (t, "arrested", k)
+            best = (t, "reached", k)
     return best
 
 
@@ -81,15 +83,15 @@ def advance(p: np.ndarray, direction: np.ndarray, alpha: float, increment: float
     crack is prolonged by ``overshoot`` (m) into it (the tip then lies inside the
     cavity boundary; event "penetrated", cavity index), for the outer boundary or a
     meshed hole by ``overshoot`` beyond it (event "left-domain"). If it first meets a
-    natural fracture, the tip stays at p (event "arrested", the NF's crack index).
+    natural fracture, the point where it does (event "reached", the NF's crack index).
     Otherwise the event is "active"."""
     dnew = kinked_direction(direction, alpha)
     q = p + increment * dnew
     t, event, j = _exit_parameter(p, q, obs)
     if not np.isfinite(t):
         return q, "active", -1
-    if event == "arrested":
-        return p.copy(), event, j
+    if event == "reached":
+        return p + t * increment * dnew, event, j
     return p + (t * increment + overshoot) * dnew, event, j
 
 
@@ -99,17 +101,18 @@ def past_cavities(tip, cavities) -> bool:
     return all(float((tip.position - c.center) @ tip.direction) > max(c.A, c.B) for c in cavities)
 
 
-def grow(geo, tip, q: np.ndarray, event: str, cavity: int) -> None:
+def grow(geo, tip, q: np.ndarray, event: str, cavity: int, h: float = 0.0) -> None:
     """Apply an ``advance`` to the geometry (``enrichment.Geometry``): append the new
-    tip position; a tip that penetrated a cavity or left the domain stops (it is no
-    longer singular) and records its state; an arrested tip stays where it is (still
-    a tip) with state "arrested"."""
+    tip position; a tip that penetrated a cavity, left the domain or was arrested at a
+    natural fracture stops (it is no longer singular) and records its state. An arrest
+    nearer than 0.1 h (m, the tip's cell size) to the old tip moves the end there instead
+    of adding a sliver segment."""
     crack = geo.cracks[tip.crack]
     e = 0 if tip.end == 0 else 1
-    if event == "arrested":
-        crack.state[e] = event
-        return
-    crack.advance(tip.end, q)
+    if event == "arrested" and np.linalg.norm(q - tip.position) < 0.1 * h:
+        crack.points[0 if tip.end == 0 else -1] = q
+    else:
+        crack.advance(tip.end, q)
     if event == "active":
         return
     crack.state[e] = event
@@ -171,10 +174,29 @@ def nudge(bg, p: np.ndarray, d: np.ndarray, h: float) -> np.ndarray:
     return q
 
 
-def advance_tips(geo, tips, sifs: list[dict], lengths: np.ndarray, obs: Obstacles, tip_h, bg=None) -> dict:
+def _through(q: np.ndarray, d: np.ndarray, da: float, k: int, obs: Obstacles, overshoot: float,
+             cross) -> tuple[np.ndarray, str, int]:
+    """Where a tip goes that reached natural fracture k at q (m) along the unit d:
+    ``cross(q, d, k)`` (True: it crosses) decides; across, it continues to q + da·d (an
+    ``advance`` from q without that NF: a cavity, the boundary or a further NF on the
+    way act as usual, a further NF decided again); arrested, it ends at q."""
+    crossed = set()
+    while cross(q, d, k):
+        crossed.add(k)
+        rest = Obstacles(obs.bounds, obs.holes, obs.cavities, {i: p for i, p in obs.natural.items() if i not in crossed})
+        q, event, k = advance(q, d, 0.0, da, rest, overshoot)
+        if event != "reached":
+            return q, event, k
+    return q, "arrested", k
+
+
+def advance_tips(geo, tips, sifs: list[dict], lengths: np.ndarray, obs: Obstacles, tip_h, bg=None,
+                 cross=None) -> dict:
     """Advance every tip t by ``lengths[t]`` (m, 0: it stays) in the kink direction of
     its SIFs (Eq. (18)): cut at a cavity (penetrates), the boundary or a meshed hole
-    (leaves the domain), moved off background edges (``nudge``, given ``bg``).
+    (leaves the domain), a natural fracture (``cross(t, q, d, k)`` says whether tip t,
+    reaching NF k at q (m) along the unit d, crosses it: see ``_through``; without it
+    every such tip is arrested), moved off background edges (``nudge``, given ``bg``).
     Returns the ``Kink`` of each tip that is still active, by (crack, end)."""
     from dolfrac.propagation.criteria import kink_angle
 
@@ -185,10 +207,14 @@ def advance_tips(geo, tips, sifs: list[dict], lengths: np.ndarray, obs: Obstacle
             continue
         alpha = float(kink_angle(s["KI"], s["KII"]))
         h = tip_h[t]
+        d = kinked_direction(tip.direction, alpha)
         q, event, j = advance(tip.position, tip.direction, alpha, da, obs, overshoot=0.1 * h)
+        if event == "reached":
+            q, event, j = _through(q, d, da, j, obs, 0.1 * h,
+                                   (lambda x, e, k, t=t: cross(t, x, e, k)) if cross else (lambda x, e, k: False))
         if event == "active" and bg is not None:
-            q = nudge(bg, q, kinked_direction(tip.direction, alpha), h)
-        grow(geo, tip, q, event, j)
+            q = nudge(bg, q, d, h)
+        grow(geo, tip, q, event, j, h)
         if event == "active":
             kinks[(tip.crack, tip.end)] = Kink(alpha, s["KII"], tip.position, tip.direction, da)
     return kinks

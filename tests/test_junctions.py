@@ -1,0 +1,220 @@
+"""HF–NF junctions: the junction enrichment J of Eq. (7) at T- and X-junctions checked
+against the conforming-mesh P2 solution of the same geometry (``dolfrac.conforming``),
+and the crossing decision of the driver (extended Renshaw–Pollard with the stresses of
+the solution at the intersection).
+
+Problems (E = 30 GPa, ν = 0.2, plane strain, 20 m square, p = 10 MPa on every crack face):
+T: through crack (−1, 0)–(1, 0) and a stem (0, 0)–(0, 1) ending on it; X: the same through
+crack and a crack (0.3, −0.6)–(0.3, 1) crossing it. Opening error: max |w − w_ref| over the
+conforming face nodes farther than 0.05 m from the free tips and 1 mm from the junction
+point (at an X the opening of each crack jumps there: the two faces of the other crack slip
+differently), over max w_ref; SIF error:
+|K − K_ref| / |K_ref| (|K| = √(K_I² + K_II²)) at every free tip.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dolfrac import analytic, meshing, probes, xfem
+from dolfrac import conforming as cf
+from dolfrac.forms.elasticity import Loads, Material
+from dolfrac.models.elastic import Constraint, ElasticModel
+from dolfrac.propagation import advance as adv
+from dolfrac.propagation.crossing import decide, tip_stress
+from dolfrac.xfem.geometry import Crack, Geometry, crack_junctions
+
+E, NU, P = 30e9, 0.2, 10e6
+HALF = 10.0  # half width of the square (m)
+T_CRACKS = [[(-1.0, 0.0), (1.0, 0.0)], [(0.0, 0.0), (0.0, 1.0)]]
+X_CRACKS = [[(-1.0, 0.0), (1.0, 0.0)], [(0.3, -0.6), (0.3, 1.0)]]
+JUMP = 1e-6  # offset (m) of the two points whose displacement difference is the opening
+TIP_ZONE = 0.05  # samples nearer to a free tip (m) are not compared (w ~ √r there)
+JUNCTION_ZONE = 1e-3  # nor those at a junction point (m): at an X the opening jumps there
+
+
+def _xfem(cracks, h=0.02, h_far=0.1, width=3.0):
+    """XFEM solution of the pressurised cracks (polylines; an end on another crack is not a
+    tip), mesh size h along the cracks (m) in a band ``width`` wide, ``h_far`` elsewhere."""
+    md = meshing.build("plate", width=2 * HALF, height=2 * HALF, h=h_far,
+                       refine=[{"segment": [list(c[0]), list(c[-1])], "h": h, "width": width} for c in cracks])
+    model = ElasticModel(md, Material(E, NU), Loads(pressures={k: P for k in range(len(cracks))}),
+                         [Constraint((0, 1), point=(-HALF, -HALF)), Constraint((1,), point=(HALF, -HALF))])
+    geo = xfem.Geometry([Crack(c) for c in cracks])
+    on_other = [[any(abs(Crack(o).signed_distance(np.array([c[e]]))[0]) < 1e-12 for o in cracks if o is not c)
+                 for e in (0, -1)] for c in cracks]
+    for c, (s, e) in zip(geo.cracks, on_other):
+        c.tip_start, c.tip_end = not s, not e
+    return model, model.solve(geo)
+
+
+def _conforming(cracks, f=1.0):
+    geo = cf.Geometry((-HALF, -HALF, HALF, HALF), cracks=[cf.Crack(c) for c in cracks])
+    cm = cf.build_mesh(geo, cf.MeshSizes(h=2.5, h_tip=0.002, h_line=0.05, grading=0.25).scaled(f))
+    prob = cf.ElasticProblem(cm, Material(E, NU), cf.Supports(points=(((-HALF, -HALF), (0, 1)), ((HALF, -HALF), (1,)))))
+    prob.solve(cf.Loads(crack_pressure=(P,) * len(cracks)))
+    return prob, geo
+
+
+def _opening(state, crack, s):
+    """Opening (m) of XFEM ``crack`` (``geometry.Crack``) at arc lengths s, sign of
+    ``conforming.Opening.normal``: (u_left − u_right)·n, n = e_z × t."""
+    x = crack.point_at(s)
+    seg = np.minimum(np.searchsorted(np.cumsum(np.linalg.norm(np.diff(crack.points, axis=0), axis=1)), s), len(crack.points) - 2)
+    t = crack.points[seg + 1] - crack.points[seg]
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    n = np.stack([-t[:, 1], t[:, 0]], axis=1)
+    jump = probes.displacement(state, x + JUMP * n) - probes.displacement(state, x - JUMP * n)
+    return np.einsum("ij,ij->i", jump, n)
+
+
+def compare(cracks) -> dict:
+    """Errors of the XFEM solution against the conforming one: per crack the opening error,
+    per free tip the SIF error (see the module docstring), with the values."""
+    model, st = _xfem(cracks)
+    prob, cgeo = _conforming(cracks)
+    tips = cf.tips(cgeo)
+    ii = cf.InteractionIntegral(prob)
+    ref = {(t.crack, t.end): ii.evaluate(t, [0.3])[0] for t in tips}
+    out = {"opening": [], "sif": {}}
+    for k, c in enumerate(st.es.geo.cracks):
+        op = cf.opening(prob, k)
+        x = c.point_at(op.s)
+        far = np.min([np.linalg.norm(x - t.position, axis=1) for t in tips], axis=0) > TIP_ZONE
+        for j in st.es.geo.junctions():
+            far &= np.linalg.norm(x - j.point, axis=1) > JUNCTION_ZONE
+        w = _opening(st, c, op.s[far])
+        err = np.abs(w - op.normal[far])
+        out["opening"].append(float(err.max() / np.abs(op.normal).max()))
+        out.setdefault("worst", []).append(float(op.s[far][err.argmax()]))
+    for s in model.sifs(st):
+        r = ref[(s["crack"], 1 if s["end"] == -1 else 0)]
+        K = np.hypot(r.KI, r.KII)
+        out["sif"][(s["crack"], s["end"])] = (abs(s["KI"] - r.KI) / K, abs(s["KII"] - r.KII) / K, s["KI"], r.KI)
+    out["junction_nodes"] = len(st.es.enriched_nodes().get("junction", []))
+    return out
+
+
+def _report(name, res):
+    print(f"\n{name}: opening error per crack {[f'{e:.2%}' for e in res['opening']]} (worst at s = "
+          f"{[f'{s:.3f}' for s in res['worst']]} m); junction nodes "
+          f"{res['junction_nodes']}")
+    for tip, (eI, eII, KI, KIr) in res["sif"].items():
+        print(f"  tip {tip}: K_I {KI:.5g} (ref {KIr:.5g}), error K_I {eI:.2%}, K_II {eII:.2%}")
+
+
+@pytest.mark.parametrize("name, cracks", [("T", T_CRACKS), ("X", X_CRACKS)])
+def test_junction_against_conforming(name, cracks):
+    """Opening profiles within 2 %, SIFs of the free tips within 1 % of the conforming P2
+    solution of the same geometry."""
+    res = compare(cracks)
+    _report(name, res)
+    assert res["junction_nodes"] > 0
+    assert max(res["opening"]) < 0.02
+    for eI, eII, _, _ in res["sif"].values():
+        assert eI < 0.01 and eII < 0.01
+
+
+def test_junctions_found():
+    """T where a crack end lies on another crack (side of the branch), X where two cracks
+    cross at interior points, and crack ends that meet refused."""
+    t = crack_junctions([Crack(c) for c in T_CRACKS])
+    assert [(j.kind, j.main, j.branch, j.point, j.end, j.side) for j in t] == [("T", 0, 1, (0.0, 0.0), 0, 1.0)]
+    x = crack_junctions([Crack(c) for c in X_CRACKS])
+    assert [(j.kind, j.main, j.branch) for j in x] == [("X", 0, 1)]
+    assert x[0].point == pytest.approx((0.3, 0.0))
+    with pytest.raises(ValueError, match="crack ends may not meet"):
+        crack_junctions([Crack([(0, 0), (1, 0)]), Crack([(1, 0), (1, 1)])])
+
+
+# ------------------------------------------------------------------ crossing decision
+def test_remote_stress_and_critical_friction():
+    """With the solution's stress = in-situ + the tip's K field at the intersection, the
+    decision recovers the in-situ σH, σh (the K field removed) and μ_c of an orthogonal
+    NF is R&P's 1/(3R − 1), R = σH/(T0 + σh); just below it arrest, just above cross."""
+    tip = Geometry([Crack([(-1.0, 0.0), (0.0, 0.0)], tip_start=False)]).tips()[0]
+    x, KI, lam = np.array([0.1, 0.0]), 2e6, 0.5
+    sig = np.diag([-6e6, -2e6]) + tip_stress(lam * KI, 0.0, 0.1, 0.0)
+    sig = sig / lam  # the solution at load factor 1
+    mu_c = analytic.renshaw_pollard_critical_friction(6e6, 2e6, 0.5e6)
+    for mu, expected in ((0.95 * mu_c, "arrest"), (1.05 * mu_c, "cross")):
+        d = decide(0, tip, x, tip.direction, 1, np.array([0.0, 1.0]), sig, KI, 0.0, lam, mu, 0.0, 0.5e6)
+        assert (d.sigma_H, d.sigma_h, d.sigma_n, d.tau) == pytest.approx((6e6, 2e6, -6e6, 0.0), abs=1e-3)
+        assert d.beta_deg == pytest.approx(90.0) and d.mu_c == pytest.approx(mu_c, rel=1e-5)
+        assert d.decision == expected
+
+
+def test_crossing_places_the_tip_past_the_nf():
+    """Across: the new tip is one increment past the NF on the HF's line (the polyline
+    crosses it: an X-junction); arrested: the HF ends on the NF, no longer a tip (a
+    T-junction), state "arrested"; the decider is asked once, with the intersection."""
+    for crosses in (True, False):
+        hf = Crack(np.array([[-1.0, 0.0], [0.0, 0.0]]), tip_start=False)
+        nf = Crack(np.array([[0.1, -0.5], [0.1, 0.5]]), kind="NF")
+        geo = Geometry([hf, nf])
+        obs = adv.Obstacles((-5.0, -5.0, 5.0, 5.0), [], [], natural={1: nf.points})
+        asked = []
+        adv.advance_tips(geo, geo.tips()[:1], [{"KI": 1e6, "KII": 0.0}], np.array([0.2]), obs, [0.05],
+                         cross=lambda t, x, d, k: asked.append((t, x.tolist(), d.tolist(), k)) or crosses)
+        assert asked == [(0, [0.1, 0.0], [1.0, 0.0], 1)]
+        j = geo.junctions()
+        if crosses:
+            assert np.allclose(hf.points[-1], [0.3, 0.0]) and hf.tip_end and hf.state[1] == "active"
+            assert [(x.kind, x.point) for x in j] == [("X", (0.1, 0.0))]
+        else:
+            assert np.allclose(hf.points[-1], [0.1, 0.0]) and not hf.tip_end and hf.state[1] == "arrested"
+            assert [(x.kind, x.main, x.branch) for x in j] == [("T", 1, 0)]
+
+
+# μ_c of the run below, as measured (the NF stresses are those of the step-0 solution,
+# identical for both frictions: the NF sticks): the non-singular stress ahead of the
+# pressurised HF adds about λp to both σH and σh, so μ_c is far above the in-situ 0.125.
+MU_C_RUN = 0.3653
+
+
+def _rp_case(phi_deg):
+    return {"case": {"name": "rp", "kind": "propagation"},
+            "mesh": {"generator": "plate", "params": {"width": 4.0, "height": 4.0, "h": 0.2,
+                                                      "refine": [{"box": [-2.0, -0.6, 0.6, 0.6], "h": 0.05,
+                                                                  "width": 0.5}]}},
+            "material": {"E": 20e9, "nu": 0.2},
+            "insitu": {"sigma_H": 3e6, "sigma_h": 1e6},
+            "bc": [{"type": "point_fixed", "point": [2.0, 0.0]}, {"type": "point_roller_x", "point": [2.0, 2.0]}],
+            "crack": [{"points": [[-2.0, 0.0], [-0.15, 0.0]], "pressure": 5e6},
+                      {"kind": "NF", "points": [[0.0, -0.5], [0.0, 0.5]], "phi_f_deg": phi_deg, "kN": 1e13,
+                       "kT": 1e13}],
+            "propagation": {"increment": 0.2, "max_steps": 3}, "output": {"xdmf": False, "figure": False}}
+
+
+@pytest.mark.parametrize("ratio, decision", [(0.9, "arrest"), (1.1, "cross")])
+def test_hf_meets_an_orthogonal_nf(tmp_path, ratio, decision):
+    """An edge HF (pressure 5 MPa, in-situ σH = 3 MPa along it, σh = 1 MPa) reaches an
+    orthogonal NF in its first step: with μ = 0.9 μ_c it is arrested (a T-junction on the
+    NF, the run stops saying so), with 1.1 μ_c it crosses (an X-junction, the tip one
+    increment past the NF, then on); the decision and its numbers are in junctions.csv
+    and summary.json."""
+    from dolfrac import driver, io
+    from dolfrac.case import parse_case
+
+    summary = driver.run_case(parse_case(_rp_case(np.degrees(np.arctan(ratio * MU_C_RUN)))), tmp_path,
+                              progress=False)
+    (d,) = summary["junctions"]["decisions"]
+    print(f"\nμ = {d['mu']:.4f}, μ_c = {d['mu_c']:.4f} (β = {d['beta_deg']:.2f}°, σ_n = {d['sigma_n']:.4g} Pa, "
+          f"τ = {d['tau']:.4g} Pa, σH = {d['sigma_H']:.4g}, σh = {d['sigma_h']:.4g}): {d['decision']}")
+    assert d["decision"] == decision and d["mu_c"] == pytest.approx(MU_C_RUN, rel=0.02)
+    assert d["beta_deg"] == pytest.approx(90.0, abs=0.5)
+    assert d["mu_c"] == pytest.approx(analytic.renshaw_pollard_critical_friction(d["sigma_H"], d["sigma_h"], 0.0),
+                                      rel=2e-3)  # β = 90.08°: the path is straight to 1e-3
+    rows = io.read_table(tmp_path / "junctions.csv")
+    assert [r["decision"] for r in rows] == [decision]
+    (final,) = summary["junctions"]["final"]
+    tip = [t for t in summary["tips"] if t["crack"] == 0][0]
+    if decision == "arrest":
+        assert final["kind"] == "T" and (final["main"], final["branch"]) == (1, 0)
+        assert tip["state"] == "arrested" and abs(tip["position"][0]) < 1e-12
+        assert summary["stop_reason"].startswith("no active tip: 1 arrested (an arrested tip ends on a natural")
+    else:
+        assert final["kind"] == "X" and abs(final["point"][0]) < 1e-12
+        assert tip["state"] == "active" and tip["position"][0] == pytest.approx(0.6, abs=1e-3)
+        assert summary["stop_reason"] == "step limit (3)"
