@@ -69,10 +69,11 @@ def _opening(state, crack, s):
     return np.einsum("ij,ij->i", jump, n)
 
 
-def compare(cracks) -> dict:
-    """Errors of the XFEM solution against the conforming one: per crack the opening error,
-    per free tip the SIF error (see the module docstring), with the values."""
-    model, st = _xfem(cracks)
+def compare(cracks, h=0.02) -> dict:
+    """Errors of the XFEM solution (mesh size h along the cracks, m) against the conforming
+    one: per crack the opening error, per free tip the SIF error (see the module
+    docstring), with the values."""
+    model, st = _xfem(cracks, h)
     prob, cgeo = _conforming(cracks)
     tips = cf.tips(cgeo)
     ii = cf.InteractionIntegral(prob)
@@ -114,6 +115,21 @@ def test_junction_against_conforming(name, cracks):
     assert max(res["opening"]) < 0.02
     for eI, eII, _, _ in res["sif"].values():
         assert eI < 0.01 and eII < 0.01
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, cracks", [("T", T_CRACKS), ("X", X_CRACKS)])
+def test_junction_refinement(name, cracks):
+    """The errors of ``test_junction_against_conforming`` at h = 0.04, 0.02, 0.01 m along
+    the cracks (printed): the opening error halves with h (to 0.5 % at 0.01), the SIF
+    errors stay within 1 % (they level off at ~0.5 %: the far field, h = 0.1 m, not h)."""
+    worst = []
+    for h in (0.04, 0.02, 0.01):
+        res = compare(cracks, h)
+        _report(f"{name}, h = {h}", res)
+        worst.append(max(res["opening"]))
+        assert max(max(e[:2]) for e in res["sif"].values()) < 0.01
+    assert worst[0] > 1.6 * worst[1] > 2.56 * worst[2] and worst[2] < 0.01
 
 
 def test_junctions_found():
@@ -218,3 +234,4 @@ def test_hf_meets_an_orthogonal_nf(tmp_path, ratio, decision):
         assert final["kind"] == "X" and abs(final["point"][0]) < 1e-12
         assert tip["state"] == "active" and tip["position"][0] == pytest.approx(0.6, abs=1e-3)
         assert summary["stop_reason"] == "step limit (3)"
+

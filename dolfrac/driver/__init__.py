@@ -113,6 +113,9 @@ def run_case(case, out_dir: Path, restart: Path | None = None, progress: bool = 
                 failed = exc
                 summary.update(status="failed", stop_reason=lp.failure(exc, rec, out_dir),
                                residual_history=exc.history)
+            except RunError as exc:  # a step the model refuses (e.g. a too acute HF–NF junction)
+                summary.update(status="failed", stop_reason=str(exc))
+                raise
             bar.stop(summary.get("stop_reason", ""))
     finally:
         if writer is not None:

@@ -193,10 +193,11 @@ def _crossing(setup: Setup, s: Solved, recorder: Recorder):
     """The crossing decision of the tips of solved step ``s`` (``advance.advance_tips``'s
     ``cross``): extended Renshaw–Pollard with the stress of ``s`` at the intersection
     (``propagation.crossing.decide``; the NF's φ_f and c_f, the rock's T0), recorded.
+    A junction more acute than ``MIN_JUNCTION_DEG`` ends the run (RunError saying where).
     Collective: every rank takes the same decision (the stress samples of all ranks)."""
     from dolfrac.models.elastic import cell_stresses, stress_at
     from dolfrac.propagation.crossing import decide
-    from dolfrac.xfem.geometry import segment_direction
+    from dolfrac.xfem.geometry import MIN_JUNCTION_DEG, segment_direction
 
     model = setup.model
     lam = s.record.get("load_factor", 1.0) if isinstance(s.record, dict) else 1.0
@@ -210,6 +211,11 @@ def _crossing(setup: Setup, s: Solved, recorder: Recorder):
                      sif["KI"], sif["KII"], lam if np.isfinite(lam) else 1.0, float(np.tan(law.phi_f)), law.c_f,
                      setup.tensile_strength)
         recorder.decision(dec)
+        angle = 90.0 - abs(dec.beta_deg - 90.0)
+        if angle < MIN_JUNCTION_DEG:
+            raise RunError(f"crack[{tip.crack}] (its tip at {tip.position.tolist()}) reaches crack[{k}] (NF) at "
+                           f"{x.tolist()} at {angle:.1f}°: junctions more acute than {MIN_JUNCTION_DEG:g}° are not "
+                           f"modelled (the decision is in junctions.csv)")
         return dec.decision == "cross"
 
     return cross
