@@ -94,7 +94,7 @@ MAX_ISSUES_SHOWN = 50  # lines of a CaseError message (all are kept in ``issues`
 # What a restart state (driver.save_geometry) must hold; extra keys are allowed.
 STATE_KEYS = ("step", "kind", "cracks", "penetrated", "strategy", "kinks", "kink_corrections")
 STATE_CRACK_KEYS = ("points", "tip_start", "tip_end", "kind", "state")
-TIP_STATES = ("active", "none", "penetrated", "left-domain", "arrested", "natural", "propped")
+TIP_STATES = ("active", "none", "penetrated", "left-domain", "arrested", "natural", "propped", "junction")
 
 GeneratorName = Literal["plate", "plate_with_hole", "plate_with_holes", "panel", "base_case", "two_stage",
                         "frictional_plate"]
