@@ -235,3 +235,30 @@ def test_hf_meets_an_orthogonal_nf(tmp_path, ratio, decision):
         assert tip["state"] == "active" and tip["position"][0] == pytest.approx(0.6, abs=1e-3)
         assert summary["stop_reason"] == "step limit (3)"
 
+
+
+def test_t_junction_from_a_case_file(tmp_path):
+    """A static case with the T's stem given ending on the through crack: the stem's end
+    there is no tip (state "junction"), the junction is in summary.json, and the three
+    tips' K_I are those of the conforming solution within 5 % on this coarse mesh (h =
+    0.08 m along the cracks, 0.5 m elsewhere: the accuracy is checked above)."""
+    from dolfrac import driver
+    from dolfrac.case import parse_case
+
+    case = {"case": {"name": "t", "kind": "static"},
+            "mesh": {"generator": "plate", "params": {"width": 2 * HALF, "height": 2 * HALF, "h": 0.5, "refine": [
+                {"segment": [list(c[0]), list(c[-1])], "h": 0.08, "width": 1.0} for c in T_CRACKS]}},
+            "material": {"E": E, "nu": NU},
+            "bc": [{"type": "point_fixed", "point": [-HALF, -HALF]}, {"type": "point_roller_y", "point": [HALF, -HALF]}],
+            "crack": [{"points": [list(p) for p in c], "pressure": P} for c in T_CRACKS],
+            "output": {"xdmf": False, "figure": False}}
+    summary = driver.run_case(parse_case(case), tmp_path, progress=False)
+    assert summary["junctions"]["final"] == [{"kind": "T", "main": 0, "branch": 1, "point": [0.0, 0.0]}]
+    assert {(t["crack"], t["end"]): t["state"] for t in summary["tips"]}[(1, 0)] == "junction"
+    prob, geo = _conforming(T_CRACKS)
+    ii = cf.InteractionIntegral(prob)
+    ref = {(t.crack, t.end): ii.evaluate(t, [0.3])[0].KI for t in cf.tips(geo)}
+    got = {(s["crack"], 1 if s["end"] == -1 else 0): s["KI"] for s in summary["last_sifs"]}
+    assert got.keys() == ref.keys()
+    for k, K in ref.items():
+        assert got[k] == pytest.approx(K, rel=0.05)
