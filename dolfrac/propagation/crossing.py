@@ -36,7 +36,8 @@ MU_MAX = 100.0  # μ_c above this is reported as inf (the NF slips under any fri
 
 @dataclass(frozen=True)
 class Decision:
-    """One crossing decision (a row of junctions.csv). Units: m, Pa, degrees."""
+    """One crossing decision (a row of junctions.csv). Units: m, Pa, degrees. σ_n, τ: of
+    the remote stress σ_r on the NF; σ_n, τ of the solution: of λσ(x) itself."""
 
     step: int
     crack: int
@@ -47,6 +48,8 @@ class Decision:
     beta_deg: float
     sigma_n: float
     tau: float
+    sigma_n_solution: float
+    tau_solution: float
     sigma_H: float
     sigma_h: float
     shear_hf: float
@@ -104,7 +107,7 @@ def decide(step: int, tip, x: np.ndarray, direction: np.ndarray, nf: int, nf_dir
     ``direction``, reaches NF ``nf`` (unit tangent ``nf_dir`` there) at x (m), given the
     solution's stress ``sigma`` (2×2, Pa) at x and the tip's K_I, K_II at load factor 1
     (see the module docstring for λ and the remote stress)."""
-    sig = load_factor * np.asarray(sigma, float)
+    sig = sol = load_factor * np.asarray(sigma, float)
     r = float(np.linalg.norm(x - tip.position))
     if r > 0.0:
         Rt = _rotation(tip.direction)
@@ -115,9 +118,10 @@ def decide(step: int, tip, x: np.ndarray, direction: np.ndarray, nf: int, nf_dir
     t = R @ nf_dir
     beta = float(np.arctan2(t[1], t[0]) % np.pi)
     n = np.array([-t[1], t[0]])
+    s_sol = R @ sol @ R.T
     sH, sh = -float(s_loc[0, 0]), -float(s_loc[1, 1])
     res = renshaw_pollard(sH, sh, beta, mu, c_f, T0)
     return Decision(step, tip.crack, tip.end, nf, float(x[0]), float(x[1]), float(np.degrees(beta)),
-                    float(n @ s_loc @ n), float(t @ s_loc @ n), sH, sh, float(s_loc[0, 1]), float(mu),
+                    float(n @ s_loc @ n), float(t @ s_loc @ n), float(n @ s_sol @ n), float(t @ s_sol @ n), sH, sh, float(s_loc[0, 1]), float(mu),
                     float(critical_friction(sH, sh, beta, c_f, T0)), float(c_f), float(T0), res.margin,
                     "cross" if res.cross else "arrest", res.reason)
