@@ -6,7 +6,8 @@ angle-weighted pseudo-normal, so it is well defined at kinks) and, at each tip, 
 tangential level set ψ = (x − x_tip)·t_tip.  A cavity is a circle or an ellipse
 (centre, semi-axes A ≥ B or A < B, orientation) with the level set χ < 0 inside.
 ``Geometry`` holds all of them: the cracks, the cavities and which tips have
-entered a cavity.
+entered a cavity; where cracks meet (T- and X-junctions, ``crack_junctions``) is
+derived from the polylines.
 
 Everything is vectorised over points: arrays of shape (n, 2) in, (n,) out.
 """
@@ -277,22 +278,20 @@ class Junction:
 
 
 MIN_JUNCTION_DEG = 15.0  # smallest angle between two cracks at a junction (degrees)
-_PAIR_BLOCK = 1 << 20  # segment pairs tested at once (bounding boxes)
 
 
 def _candidate_pairs(a0, a1, b0, b1, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Indices (i, j) of the segment pairs of two polylines whose bounding boxes, grown
-    by ``tol`` (m), overlap; in blocks of ``_PAIR_BLOCK`` pairs (long polylines)."""
-    alo, ahi = np.minimum(a0, a1) - tol, np.maximum(a0, a1) + tol
-    blo, bhi = np.minimum(b0, b1), np.maximum(b0, b1)
-    rows = max(1, _PAIR_BLOCK // len(b0))
-    out_i, out_j = [], []
-    for start in range(0, len(a0), rows):
-        blk = slice(start, start + rows)
-        i, j = np.nonzero(np.all((alo[blk, None] <= bhi[None]) & (blo[None] <= ahi[blk, None]), axis=2))
-        out_i.append(i + start)
-        out_j.append(j)
-    return np.concatenate(out_i), np.concatenate(out_j)
+    """Indices (i, j) of the segment pairs of two polylines that may meet: midpoints
+    closer than the two largest half-lengths plus ``tol`` (m) (a KD-tree query, so two
+    long polylines cost about their number of segments, not its square)."""
+    from scipy.spatial import cKDTree
+
+    ma, mb = 0.5 * (a0 + a1), 0.5 * (b0 + b1)
+    r = 0.5 * (np.linalg.norm(a1 - a0, axis=1).max() + np.linalg.norm(b1 - b0, axis=1).max()) + tol
+    pairs = cKDTree(ma).query_ball_tree(cKDTree(mb), r)
+    i = np.repeat(np.arange(len(pairs)), [len(p) for p in pairs])
+    j = np.fromiter((k for p in pairs for k in p), dtype=int, count=len(i))
+    return i, j
 
 
 def segment_crossings(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray):
