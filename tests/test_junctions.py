@@ -93,7 +93,7 @@ def compare(cracks, h=0.02) -> dict:
         r = ref[(s["crack"], 1 if s["end"] == -1 else 0)]
         K = np.hypot(r.KI, r.KII)
         out["sif"][(s["crack"], s["end"])] = (abs(s["KI"] - r.KI) / K, abs(s["KII"] - r.KII) / K, s["KI"], r.KI)
-    out["junction_nodes"] = len(st.es.enriched_nodes().get("junction", []))
+    out["junction_nodes"] = st.es.comm.allreduce(len(st.es.enriched_nodes().get("junction", [])))
     return out
 
 
