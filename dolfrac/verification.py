@@ -451,10 +451,123 @@ def stick(h: float = 0.2, L: float = 100.0) -> Iterator[dict]:
     yield _row("stick", "slip / slip of the sliding case (φf = 55°)", ratio, 0.0, 1e-3, t0, absolute=True)
 
 
+# -- junctions: XFEM against the conforming-mesh P2 solution of the same geometry ------------
+
+JUNCTION_CRACKS = {"t-junction": [[(-1.0, 0.0), (1.0, 0.0)], [(0.0, 0.0), (0.0, 1.0)]],
+                   "x-junction": [[(-1.0, 0.0), (1.0, 0.0)], [(0.3, -0.6), (0.3, 1.0)]]}
+JUNCTION_HALF, JUNCTION_P = 10.0, 10e6  # half width of the square (m), pressure on every face (Pa)
+JUNCTION_TIP_ZONE = 0.05  # opening samples nearer to a free tip (m) are not compared (w ~ √r)
+JUNCTION_POINT_ZONE = 1e-3  # nor those at a junction point (m): at an X the opening jumps there
+OPENING_OFFSET = 1e-6  # the opening is u(x + δn) − u(x − δn), δ in m
+
+
+def junction_xfem(cracks, h: float, h_far: float = 0.1, width: float = 3.0):
+    """XFEM model and state of the pressurised cracks (polylines, m; an end on another
+    crack is a T-junction, ``geometry.close_t_ends``) in the square of half width
+    ``JUNCTION_HALF``: mesh size h (m) along the cracks in a band ``width`` wide, ``h_far``
+    elsewhere, two point supports."""
+    from dolfrac.xfem.geometry import close_t_ends
+
+    H = JUNCTION_HALF
+    md = meshing.build("plate", width=2 * H, height=2 * H, h=h_far,
+                       refine=[{"segment": [list(c[0]), list(c[-1])], "h": h, "width": width} for c in cracks])
+    geo = xfem.Geometry([Crack(c) for c in cracks])
+    close_t_ends(geo.cracks)
+    return _solve(md, geo.cracks, loads=Loads(pressures={k: JUNCTION_P for k in range(len(cracks))}),
+                  constraints=[Constraint((0, 1), point=(-H, -H)), Constraint((1,), point=(H, -H))])
+
+
+def junction_reference(cracks, f: float = 1.0):
+    """The conforming-mesh P2 problem (``dolfrac.conforming``) of ``junction_xfem``'s
+    geometry, solved; mesh sizes (tips a/500, faces a/20) scaled by f."""
+    from dolfrac import conforming as cf
+
+    H = JUNCTION_HALF
+    geo = cf.Geometry((-H, -H, H, H), cracks=[cf.Crack(c) for c in cracks])
+    cm = cf.build_mesh(geo, cf.MeshSizes(h=2.5, h_tip=0.002, h_line=0.05, grading=0.25).scaled(f))
+    prob = cf.ElasticProblem(cm, Material(E, NU), cf.Supports(points=(((-H, -H), (0, 1)), ((H, -H), (1,)))))
+    prob.solve(cf.Loads(crack_pressure=(JUNCTION_P,) * len(cracks)))
+    return prob, geo
+
+
+def crack_opening(state, crack: Crack, s: np.ndarray) -> np.ndarray:
+    """Opening (m) of ``crack`` at arc lengths s (m): (u(x + δn) − u(x − δn))·n, n = e_z × t
+    of the segment at x (the sign of ``conforming.Opening.normal``), on every rank."""
+    from dolfrac import probes
+
+    x = crack.point_at(s)
+    ends = np.cumsum(np.linalg.norm(np.diff(crack.points, axis=0), axis=1))
+    seg = np.minimum(np.searchsorted(ends, s), len(crack.points) - 2)
+    t = crack.points[seg + 1] - crack.points[seg]
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    n = np.stack([-t[:, 1], t[:, 0]], axis=1)
+    jump = probes.displacement(state, x + OPENING_OFFSET * n) - probes.displacement(state, x - OPENING_OFFSET * n)
+    return np.einsum("ij,ij->i", jump, n)
+
+
+def _junction(case: str, h: float) -> Iterator[dict]:
+    """Rows of a junction problem: per crack the opening error max |w − w_ref| / max w_ref
+    over the reference face nodes (P2) away from the free tips and the junction point;
+    per free tip K_I (relative) and |K_II − K_II,ref| / |K_ref|."""
+    from dolfrac import conforming as cf
+
+    t0 = time.perf_counter()
+    cracks = JUNCTION_CRACKS[case]
+    model, st = junction_xfem(cracks, h)
+    prob, cgeo = junction_reference(cracks)
+    tips = cf.tips(cgeo)
+    ii = cf.InteractionIntegral(prob)
+    ref = {(t.crack, t.end): ii.evaluate(t, [0.3])[0] for t in tips}
+    for k, c in enumerate(st.es.geo.cracks):
+        op = cf.opening(prob, k)
+        x = c.point_at(op.s)
+        far = np.min([np.linalg.norm(x - t.position, axis=1) for t in tips], axis=0) > JUNCTION_TIP_ZONE
+        for j in st.es.geo.junctions():
+            far &= np.linalg.norm(x - j.point, axis=1) > JUNCTION_POINT_ZONE
+        err = np.abs(crack_opening(st, c, op.s[far]) - op.normal[far]).max() / np.abs(op.normal).max()
+        yield _row(case, f"opening crack {k}, max error / max w_ref", err, 0.0, 0.02, t0, absolute=True)
+    for s in model.sifs(st):
+        r = ref[(s["crack"], 1 if s["end"] == -1 else 0)]
+        tip = f"crack {s['crack']} {'start' if s['end'] == 0 else 'end'} tip"
+        yield _row(case, f"K_I {tip}", s["KI"], r.KI, 0.01, t0)
+        yield _row(case, f"K_II error / |K_ref|, {tip}", abs(s["KII"] - r.KII) / np.hypot(r.KI, r.KII), 0.0, 0.01,
+                   t0, absolute=True)
+
+
+def t_junction(h: float = 0.02) -> Iterator[dict]:
+    """Pressurised T: through crack (−1, 0)–(1, 0), stem (0, 0)–(0, 1) ending on it
+    (junction enrichment J of Eq. (7)), against the conforming-mesh P2 solution."""
+    yield from _junction("t-junction", h)
+
+
+def x_junction(h: float = 0.02) -> Iterator[dict]:
+    """Pressurised X: the through crack and (0.3, −0.6)–(0.3, 1) crossing it (both
+    Heavisides and J = H₁H₂), against the conforming-mesh P2 solution."""
+    yield from _junction("x-junction", h)
+
+
+def renshaw_pollard() -> Iterator[dict]:
+    """The crossing criterion alone: for an orthogonal NF the critical friction of the
+    extended criterion (``crossing.critical_friction``, bisection) is R&P's exact
+    1/(3R − 1), R = σH/(T0 + σh), and 0.99 μ_c arrests, 1.01 μ_c crosses."""
+    from dolfrac.propagation.crossing import critical_friction
+
+    t0 = time.perf_counter()
+    for sH, sh, T0 in ((3e6, 1e6, 0.0), (6e6, 2e6, 0.5e6), (20e6, 5e6, 1e6)):
+        mu_c = critical_friction(sH, sh, np.pi / 2, 0.0, T0)
+        q = f"R = {sH / (T0 + sh):.3g}"
+        yield _row("renshaw-pollard", f"μ_c, {q}", mu_c, analytic.renshaw_pollard_critical_friction(sH, sh, T0),
+                   1e-5, t0)
+        wrong = sum(prop.renshaw_pollard(sH, sh, np.pi / 2, f * mu_c, 0.0, T0).cross != (f > 1) for f in (0.99, 1.01))
+        yield _row("renshaw-pollard", f"wrong decisions at 0.99 and 1.01 μ_c, {q}", wrong, 0.0, 0.0, t0,
+                   absolute=True)
+
+
 PROBLEMS: dict[str, Callable[..., Iterator[dict]]] = {
     "griffith": griffith, "edge": edge, "inclined": inclined, "sneddon": sneddon,
     "kirsch": kirsch, "inglis": inglis, "kink": kink, "kgd-k": kgd_k, "kgd-m": kgd_m, "volume": volume,
     "friction": friction, "stick": stick, "closed": closed, "propped": propped,
+    "t-junction": t_junction, "x-junction": x_junction, "renshaw-pollard": renshaw_pollard,
 }
 NAMES = list(PROBLEMS)
 
@@ -468,7 +581,8 @@ def run(names=None) -> Iterator[dict]:
 
 
 STUDIES = {"griffith": (griffith, (0.2, 0.1, 0.05)), "sneddon": (sneddon, (0.16, 0.08, 0.04)),
-           "closed": (closed, (0.4, 0.2, 0.1))}
+           "closed": (closed, (0.4, 0.2, 0.1)), "t-junction": (t_junction, (0.04, 0.02, 0.01)),
+           "x-junction": (x_junction, (0.04, 0.02, 0.01))}
 
 
 def study(name: str) -> Iterator[dict]:

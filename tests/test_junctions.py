@@ -1,15 +1,8 @@
 """HF–NF junctions: the junction enrichment J of Eq. (7) at T- and X-junctions checked
-against the conforming-mesh P2 solution of the same geometry (``dolfrac.conforming``),
-and the crossing decision of the driver (extended Renshaw–Pollard with the stresses of
-the solution at the intersection).
-
-Problems (E = 30 GPa, ν = 0.2, plane strain, 20 m square, p = 10 MPa on every crack face):
-T: through crack (−1, 0)–(1, 0) and a stem (0, 0)–(0, 1) ending on it; X: the same through
-crack and a crack (0.3, −0.6)–(0.3, 1) crossing it. Opening error: max |w − w_ref| over the
-conforming face nodes farther than 0.05 m from the free tips and 1 mm from the junction
-point (at an X the opening of each crack jumps there: the two faces of the other crack slip
-differently), over max w_ref; SIF error:
-|K − K_ref| / |K_ref| (|K| = √(K_I² + K_II²)) at every free tip.
+against the conforming-mesh P2 solution of the same geometry (``verification.t_junction``,
+``x_junction``: opening profiles within 2 %, SIFs of the free tips within 1 %), junctions
+in case files, and the crossing decision of the driver (extended Renshaw–Pollard with the
+stresses of the solution at the intersection).
 """
 
 from __future__ import annotations
@@ -17,119 +10,60 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dolfrac import analytic, meshing, probes, xfem
-from dolfrac import conforming as cf
-from dolfrac.forms.elasticity import Loads, Material
-from dolfrac.models.elastic import Constraint, ElasticModel
+from dolfrac import analytic, verification
 from dolfrac.propagation import advance as adv
 from dolfrac.propagation.crossing import decide, tip_stress
 from dolfrac.xfem.geometry import Crack, Geometry, crack_junctions
 
-E, NU, P = 30e9, 0.2, 10e6
-HALF = 10.0  # half width of the square (m)
-T_CRACKS = [[(-1.0, 0.0), (1.0, 0.0)], [(0.0, 0.0), (0.0, 1.0)]]
-X_CRACKS = [[(-1.0, 0.0), (1.0, 0.0)], [(0.3, -0.6), (0.3, 1.0)]]
-JUMP = 1e-6  # offset (m) of the two points whose displacement difference is the opening
-TIP_ZONE = 0.05  # samples nearer to a free tip (m) are not compared (w ~ √r there)
-JUNCTION_ZONE = 1e-3  # nor those at a junction point (m): at an X the opening jumps there
+T_CRACKS, X_CRACKS = verification.JUNCTION_CRACKS["t-junction"], verification.JUNCTION_CRACKS["x-junction"]
 
 
-def _xfem(cracks, h=0.02, h_far=0.1, width=3.0):
-    """XFEM solution of the pressurised cracks (polylines; an end on another crack is not a
-    tip), mesh size h along the cracks (m) in a band ``width`` wide, ``h_far`` elsewhere."""
-    md = meshing.build("plate", width=2 * HALF, height=2 * HALF, h=h_far,
-                       refine=[{"segment": [list(c[0]), list(c[-1])], "h": h, "width": width} for c in cracks])
-    model = ElasticModel(md, Material(E, NU), Loads(pressures={k: P for k in range(len(cracks))}),
-                         [Constraint((0, 1), point=(-HALF, -HALF)), Constraint((1,), point=(HALF, -HALF))])
-    geo = xfem.Geometry([Crack(c) for c in cracks])
-    on_other = [[any(abs(Crack(o).signed_distance(np.array([c[e]]))[0]) < 1e-12 for o in cracks if o is not c)
-                 for e in (0, -1)] for c in cracks]
-    for c, (s, e) in zip(geo.cracks, on_other):
-        c.tip_start, c.tip_end = not s, not e
-    return model, model.solve(geo)
+def _print(rows):
+    print()
+    for r in rows:
+        err = r.get("rel_error", r.get("abs_error"))
+        print(f"[{r['case']}{', h = ' + str(r['h']) if 'h' in r else ''}] {r['quantity']}: {r['value']:.6g} "
+              f"(error {err:.3%}, tolerance {r['tolerance']:.0%})")
 
 
-def _conforming(cracks, f=1.0):
-    geo = cf.Geometry((-HALF, -HALF, HALF, HALF), cracks=[cf.Crack(c) for c in cracks])
-    cm = cf.build_mesh(geo, cf.MeshSizes(h=2.5, h_tip=0.002, h_line=0.05, grading=0.25).scaled(f))
-    prob = cf.ElasticProblem(cm, Material(E, NU), cf.Supports(points=(((-HALF, -HALF), (0, 1)), ((HALF, -HALF), (1,)))))
-    prob.solve(cf.Loads(crack_pressure=(P,) * len(cracks)))
-    return prob, geo
-
-
-def _opening(state, crack, s):
-    """Opening (m) of XFEM ``crack`` (``geometry.Crack``) at arc lengths s, sign of
-    ``conforming.Opening.normal``: (u_left − u_right)·n, n = e_z × t."""
-    x = crack.point_at(s)
-    seg = np.minimum(np.searchsorted(np.cumsum(np.linalg.norm(np.diff(crack.points, axis=0), axis=1)), s), len(crack.points) - 2)
-    t = crack.points[seg + 1] - crack.points[seg]
-    t /= np.linalg.norm(t, axis=1)[:, None]
-    n = np.stack([-t[:, 1], t[:, 0]], axis=1)
-    jump = probes.displacement(state, x + JUMP * n) - probes.displacement(state, x - JUMP * n)
-    return np.einsum("ij,ij->i", jump, n)
-
-
-def compare(cracks, h=0.02) -> dict:
-    """Errors of the XFEM solution (mesh size h along the cracks, m) against the conforming
-    one: per crack the opening error, per free tip the SIF error (see the module
-    docstring), with the values."""
-    model, st = _xfem(cracks, h)
-    prob, cgeo = _conforming(cracks)
-    tips = cf.tips(cgeo)
-    ii = cf.InteractionIntegral(prob)
-    ref = {(t.crack, t.end): ii.evaluate(t, [0.3])[0] for t in tips}
-    out = {"opening": [], "sif": {}}
-    for k, c in enumerate(st.es.geo.cracks):
-        op = cf.opening(prob, k)
-        x = c.point_at(op.s)
-        far = np.min([np.linalg.norm(x - t.position, axis=1) for t in tips], axis=0) > TIP_ZONE
-        for j in st.es.geo.junctions():
-            far &= np.linalg.norm(x - j.point, axis=1) > JUNCTION_ZONE
-        w = _opening(st, c, op.s[far])
-        err = np.abs(w - op.normal[far])
-        out["opening"].append(float(err.max() / np.abs(op.normal).max()))
-        out.setdefault("worst", []).append(float(op.s[far][err.argmax()]))
-    for s in model.sifs(st):
-        r = ref[(s["crack"], 1 if s["end"] == -1 else 0)]
-        K = np.hypot(r.KI, r.KII)
-        out["sif"][(s["crack"], s["end"])] = (abs(s["KI"] - r.KI) / K, abs(s["KII"] - r.KII) / K, s["KI"], r.KI)
-    out["junction_nodes"] = st.es.comm.allreduce(len(st.es.enriched_nodes().get("junction", [])))
-    return out
-
-
-def _report(name, res):
-    print(f"\n{name}: opening error per crack {[f'{e:.2%}' for e in res['opening']]} (worst at s = "
-          f"{[f'{s:.3f}' for s in res['worst']]} m); junction nodes "
-          f"{res['junction_nodes']}")
-    for tip, (eI, eII, KI, KIr) in res["sif"].items():
-        print(f"  tip {tip}: K_I {KI:.5g} (ref {KIr:.5g}), error K_I {eI:.2%}, K_II {eII:.2%}")
-
-
-@pytest.mark.parametrize("name, cracks", [("T", T_CRACKS), ("X", X_CRACKS)])
-def test_junction_against_conforming(name, cracks):
+@pytest.mark.parametrize("name", ["t-junction", "x-junction"])
+def test_junction_against_conforming(name, verification_rows):
     """Opening profiles within 2 %, SIFs of the free tips within 1 % of the conforming P2
-    solution of the same geometry."""
-    res = compare(cracks)
-    _report(name, res)
-    assert res["junction_nodes"] > 0
-    assert max(res["opening"]) < 0.02
-    for eI, eII, _, _ in res["sif"].values():
-        assert eI < 0.01 and eII < 0.01
+    solution (the rows of ``dolfrac verify t-junction``, computed once per session)."""
+    rows = verification_rows(name)
+    _print(rows)
+    assert len([r for r in rows if r["quantity"].startswith("opening")]) == 2
+    assert len([r for r in rows if r["quantity"].startswith("K_I ")]) == (3 if name == "t-junction" else 4)
+    assert all(r["pass"] for r in rows)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name, cracks", [("T", T_CRACKS), ("X", X_CRACKS)])
-def test_junction_refinement(name, cracks):
-    """The errors of ``test_junction_against_conforming`` at h = 0.04, 0.02, 0.01 m along
-    the cracks (printed): the opening error halves with h (to 0.5 % at 0.01), the SIF
-    errors stay within 1 % (they level off at ~0.5 %: the far field, h = 0.1 m, not h)."""
-    worst = []
-    for h in (0.04, 0.02, 0.01):
-        res = compare(cracks, h)
-        _report(f"{name}, h = {h}", res)
-        worst.append(max(res["opening"]))
-        assert max(max(e[:2]) for e in res["sif"].values()) < 0.01
+@pytest.mark.parametrize("name", ["t-junction", "x-junction"])
+def test_junction_refinement(name):
+    """``dolfrac verify --study``: h = 0.04, 0.02, 0.01 m along the cracks (printed): the
+    opening error halves with h (to 0.5 % at 0.01), the SIF errors stay within 1 % (they
+    level off at ~0.5 %: the far field, h = 0.1 m, not h)."""
+    rows = list(verification.study(name))
+    _print(rows)
+    assert all(r["pass"] for r in rows)
+    worst = [max(r["abs_error"] for r in rows if r["h"] == h and r["quantity"].startswith("opening"))
+             for h in (0.04, 0.02, 0.01)]
     assert worst[0] > 1.6 * worst[1] > 2.56 * worst[2] and worst[2] < 0.01
+
+
+def test_junction_enrichment_replaces_the_branch_heaviside():
+    """At the T (h = 0.04), J enriches the nodes around the junction point and the stem's
+    Heaviside is not there; at the X, J is beside both Heavisides."""
+    for cracks, kind in ((T_CRACKS, "T"), (X_CRACKS, "X")):
+        _, st = verification.junction_xfem(cracks, 0.04, h_far=0.5, width=1.0)
+        es = st.es
+        nodes = es.enriched_nodes()
+        (j,) = es.geo.junctions()
+        assert j.kind == kind and len(nodes["junction"]) > 0
+        assert np.linalg.norm(es.bg.xn[nodes["junction"]] - j.point, axis=1).max() < 0.15
+        stem = next(s for s in es.slots if s.kind.name == "heaviside" and 1 in s.instances)
+        on = np.nonzero(stem.masks[stem.instances.index(1)])[0]
+        assert (len(np.intersect1d(on, nodes["junction"])) == 0) == (kind == "T")
 
 
 def test_junctions_found():
@@ -242,20 +176,22 @@ def test_t_junction_from_a_case_file(tmp_path):
     there is no tip (state "junction"), the junction is in summary.json, and the three
     tips' K_I are those of the conforming solution within 5 % on this coarse mesh (h =
     0.08 m along the cracks, 0.5 m elsewhere: the accuracy is checked above)."""
+    from dolfrac import conforming as cf
     from dolfrac import driver
     from dolfrac.case import parse_case
 
+    H, P = verification.JUNCTION_HALF, verification.JUNCTION_P
     case = {"case": {"name": "t", "kind": "static"},
-            "mesh": {"generator": "plate", "params": {"width": 2 * HALF, "height": 2 * HALF, "h": 0.5, "refine": [
+            "mesh": {"generator": "plate", "params": {"width": 2 * H, "height": 2 * H, "h": 0.5, "refine": [
                 {"segment": [list(c[0]), list(c[-1])], "h": 0.08, "width": 1.0} for c in T_CRACKS]}},
-            "material": {"E": E, "nu": NU},
-            "bc": [{"type": "point_fixed", "point": [-HALF, -HALF]}, {"type": "point_roller_y", "point": [HALF, -HALF]}],
+            "material": {"E": verification.E, "nu": verification.NU},
+            "bc": [{"type": "point_fixed", "point": [-H, -H]}, {"type": "point_roller_y", "point": [H, -H]}],
             "crack": [{"points": [list(p) for p in c], "pressure": P} for c in T_CRACKS],
             "output": {"xdmf": False, "figure": False}}
     summary = driver.run_case(parse_case(case), tmp_path, progress=False)
     assert summary["junctions"]["final"] == [{"kind": "T", "main": 0, "branch": 1, "point": [0.0, 0.0]}]
     assert {(t["crack"], t["end"]): t["state"] for t in summary["tips"]}[(1, 0)] == "junction"
-    prob, geo = _conforming(T_CRACKS)
+    prob, geo = verification.junction_reference(T_CRACKS)
     ii = cf.InteractionIntegral(prob)
     ref = {(t.crack, t.end): ii.evaluate(t, [0.3])[0].KI for t in cf.tips(geo)}
     got = {(s["crack"], 1 if s["end"] == -1 else 0): s["KI"] for s in summary["last_sifs"]}
