@@ -18,7 +18,7 @@ from dolfrac.models.elastic import Constraint, ElasticModel
 from dolfrac.probes import Probe
 from dolfrac.propagation import advance as adv
 from dolfrac.xfem.cut import CutOptions
-from dolfrac.xfem.geometry import Cavity, Crack
+from dolfrac.xfem.geometry import Cavity, Crack, close_t_ends
 
 BOUNDARY_NAMES = ("left", "right", "bottom", "top")
 HF_PENALTY_FACTOR = 100.0  # default normal penalty of closed HF faces: k_N = 100 E'/h_min (Pa/m)
@@ -56,6 +56,7 @@ class Setup:
     max_steps: int = 0
     probes: tuple = ()
     initial: list = field(default_factory=list)  # the crack polylines the run started from (m)
+    tensile_strength: float = 0.0  # T0 of the rock (Pa), for the HF–NF crossing criterion
 
     def __post_init__(self):
         if not self.initial:
@@ -105,6 +106,7 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None, md=None) -> Set
         for e, flag in ((0, cracks[-1].tip_start), (1, cracks[-1].tip_end)):
             # natural fractures do not grow (their tips have SIFs, but no propagation)
             cracks[-1].state[e] = ("natural" if c.kind == "NF" else "active") if flag else "none"
+    close_t_ends(cracks)
     cavities = [Cavity(np.asarray(c.center, float), *c.axes, np.radians(c.angle_deg)) for c in case.cavity]
     nf = nf_contact(case)
     obstacles = adv.Obstacles(md.bounds, list(md.holes), cavities,
@@ -113,7 +115,7 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None, md=None) -> Set
     model.contact = ContactLaws(nf, hf_contact(case, model))
     return Setup(model, xfem.Geometry(cracks, cavities), obstacles,
                  p.increment if p else 0.0, p.max_steps if (p and case.kind != "static") else 0,
-                 Probe.from_case(case))
+                 Probe.from_case(case), tensile_strength=case.material.T0)
 
 
 def nf_contact(case) -> dict[int, ContactParameters]:

@@ -6,7 +6,8 @@ angle-weighted pseudo-normal, so it is well defined at kinks) and, at each tip, 
 tangential level set ψ = (x − x_tip)·t_tip.  A cavity is a circle or an ellipse
 (centre, semi-axes A ≥ B or A < B, orientation) with the level set χ < 0 inside.
 ``Geometry`` holds all of them: the cracks, the cavities and which tips have
-entered a cavity.
+entered a cavity; where cracks meet (T- and X-junctions, ``crack_junctions``) is
+derived from the polylines.
 
 Everything is vectorised over points: arrays of shape (n, 2) in, (n,) out.
 """
@@ -260,10 +261,144 @@ def segment_cavity_hit(p: np.ndarray, q: np.ndarray, cavity: Cavity) -> np.ndarr
     return None if len(t) == 0 else p + t[0] * (q - p)
 
 
+@dataclass(frozen=True)
+class Junction:
+    """Where two cracks meet (paper Fig. 3): a T-junction, the end ``end`` (0: first
+    point, −1: last) of crack ``branch`` lies on the interior of crack ``main``; or an
+    X-junction, ``main`` and ``branch`` cross at an interior point of both (``end`` is
+    None). ``point`` (m) is where; ``side`` (T only) is the sign of φ_main on the
+    branch's side of the main crack (±1). Frozen and compared by value: it is an
+    enrichment instance (``kinds.Junction``) that keeps its identity across steps."""
+
+    kind: str  # "T" or "X"
+    main: int
+    branch: int
+    point: tuple[float, float]
+    end: int | None = None
+    side: float = 0.0
+
+
+MIN_JUNCTION_DEG = 15.0  # smallest angle between two cracks at a junction (degrees)
+
+
+def _candidate_pairs(a0, a1, b0, b1, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Indices (i, j) of the segment pairs of two polylines that may meet: midpoints
+    closer than the two largest half-lengths plus ``tol`` (m) (a KD-tree query, so two
+    long polylines cost about their number of segments, not its square)."""
+    from scipy.spatial import cKDTree
+
+    ma, mb = 0.5 * (a0 + a1), 0.5 * (b0 + b1)
+    r = 0.5 * (np.linalg.norm(a1 - a0, axis=1).max() + np.linalg.norm(b1 - b0, axis=1).max()) + tol
+    pairs = cKDTree(ma).query_ball_tree(cKDTree(mb), r)
+    i = np.repeat(np.arange(len(pairs)), [len(p) for p in pairs])
+    j = np.fromiter((k for p in pairs for k in p), dtype=int, count=len(i))
+    return i, j
+
+
+def segment_crossings(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray):
+    """Parameters (s, t) of the crossing points a0 + s(a1 − a0) = b0 + t(b1 − b0) of
+    segment pairs (each (n, 2)): arrays (n,), NaN where the segments are parallel."""
+    d, e = a1 - a0, b1 - b0
+    den = d[:, 0] * e[:, 1] - d[:, 1] * e[:, 0]
+    ab = b0 - a0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (ab[:, 0] * e[:, 1] - ab[:, 1] * e[:, 0]) / den
+        t = (ab[:, 0] * d[:, 1] - ab[:, 1] * d[:, 0]) / den
+    par = den == 0.0
+    return np.where(par, np.nan, s), np.where(par, np.nan, t)
+
+
+def segment_direction(crack: Crack, x: np.ndarray) -> np.ndarray:
+    """Unit direction of the segment of ``crack`` nearest to the point x (2,)."""
+    a, b = crack.segments
+    ab = b - a
+    t = np.clip(np.einsum("sk,sk->s", x - a, ab) / np.einsum("sk,sk->s", ab, ab), 0.0, 1.0)
+    i = int(np.argmin(np.linalg.norm(a + t[:, None] * ab - x, axis=1)))
+    return ab[i] / np.linalg.norm(ab[i])
+
+
+def junction_angle(cracks: list[Crack], j: Junction) -> float:
+    """Angle (degrees, 0..90) between the two cracks of junction ``j`` at its point."""
+    x = np.asarray(j.point)
+    d, e = (segment_direction(cracks[k], x) for k in (j.main, j.branch))
+    return float(np.degrees(np.arcsin(min(1.0, abs(d[0] * e[1] - d[1] * e[0])))))
+
+
+def _t_junctions(cracks: list[Crack], tol: float) -> list[Junction]:
+    """T-junctions: a crack end within ``tol`` (m) of another crack's interior."""
+    out = []
+    for b, cb in enumerate(cracks):
+        for m, cm in enumerate(cracks):
+            if m == b:
+                continue
+            for end in (0, -1):
+                p = cb.points[end]
+                if abs(cm.signed_distance(p[None])[0]) > tol:
+                    continue
+                if min(np.linalg.norm(cm.points[[0, -1]] - p, axis=1)) <= tol:
+                    raise ValueError(f"crack {b}'s end {p.tolist()} meets an end of crack {m}: crack ends may "
+                                     "not meet (give them as one polyline)")
+                inward = cb.points[1 if end == 0 else -2] - p
+                q = p + 0.5 * inward  # a point of the branch off the main crack
+                side = 1.0 if cm.signed_distance(q[None])[0] > 0 else -1.0
+                out.append(Junction("T", m, b, (float(p[0]), float(p[1])), end, side))
+    return out
+
+
+def _x_junctions(cracks: list[Crack], tol: float) -> list[Junction]:
+    """X-junctions: two segments crossing at a point interior to both polylines,
+    farther than ``tol`` (m) from every crack end."""
+    out = []
+    for a, ca in enumerate(cracks):
+        for b in range(a + 1, len(cracks)):
+            cb = cracks[b]
+            (a0, a1), (b0, b1) = ca.segments, cb.segments
+            i, j = _candidate_pairs(a0, a1, b0, b1, tol)
+            s, t = segment_crossings(a0[i], a1[i], b0[j], b1[j])
+            la, lb = np.linalg.norm(a1 - a0, axis=1)[i], np.linalg.norm(b1 - b0, axis=1)[j]
+            ok = (s * la > -tol) & ((1 - s) * la > -tol) & (t * lb > -tol) & ((1 - t) * lb > -tol)
+            ends = np.vstack([ca.points[[0, -1]], cb.points[[0, -1]]])
+            seen = []
+            for n in np.nonzero(ok)[0]:
+                x = a0[i[n]] + s[n] * (a1[i[n]] - a0[i[n]])
+                if np.linalg.norm(ends - x, axis=1).min() <= tol or any(np.linalg.norm(x - y) <= tol for y in seen):
+                    continue  # an end on the other crack (a T), or a vertex met twice
+                seen.append(x)
+                out.append(Junction("X", a, b, (float(x[0]), float(x[1]))))
+    return out
+
+
+def crack_junctions(cracks: list[Crack]) -> list[Junction]:
+    """Every junction between the cracks (``Junction``), in a fixed order: T-junctions
+    (a crack end within ``GEOM_TOL``·L of another crack's interior, L the larger of 1 m
+    and the largest coordinate) and X-junctions (two segments crossing at a point
+    interior to both polylines, farther than that from every end). Two crack ends that
+    meet are refused (ValueError naming the cracks: give them as one polyline)."""
+    scale = max([1.0] + [float(np.abs(c.points).max()) for c in cracks])
+    tol = GEOM_TOL * scale
+    return _t_junctions(cracks, tol) + _x_junctions(cracks, tol)
+
+
+def close_t_ends(cracks: list[Crack], state: str = "junction") -> list[Junction]:
+    """Make every crack end that lies on another crack (a T-junction) a non-tip with
+    ``state``: it is not singular, the junction enrichment J spans the field there.
+    Returns the T-junctions."""
+    ts = [j for j in crack_junctions(cracks) if j.kind == "T"]
+    for j in ts:
+        c = cracks[j.branch]
+        if j.end == 0:
+            c.tip_start = False
+        else:
+            c.tip_end = False
+        c.state[0 if j.end == 0 else 1] = state
+    return ts
+
+
 @dataclass
 class Geometry:
     """All discontinuities: cracks (polylines) and cavities. ``penetrated`` maps a
-    (crack, end) pair to the cavity its tip has entered."""
+    (crack, end) pair to the cavity its tip has entered; ``junctions()`` where the
+    cracks meet (derived from the polylines, so a restart or a copy needs nothing more)."""
 
     cracks: list[Crack]
     cavities: list[Cavity] = field(default_factory=list)
@@ -273,6 +408,10 @@ class Geometry:
         """An independent copy (cracks copied; cavities shared: they never change)."""
         cracks = [Crack(c.points.copy(), c.tip_start, c.tip_end, c.kind, list(c.state)) for c in self.cracks]
         return Geometry(cracks, list(self.cavities), dict(self.penetrated))
+
+    def junctions(self) -> list[Junction]:
+        """The T- and X-junctions of the cracks (``crack_junctions``)."""
+        return crack_junctions(self.cracks)
 
     def tips(self) -> list[Tip]:
         """The singular (enriched) tips, in a fixed order."""
