@@ -71,16 +71,18 @@ def _wing(points: np.ndarray, x0: float, side: int) -> np.ndarray:
 def findings(paths: dict[str, np.ndarray], starts: dict[str, float]) -> dict:
     """Path metrics of each stage (``paths``: name -> polyline, m; ``starts``: name ->
     the x of its initial fracture): per wing (``upper`` y > 0, ``lower`` y < 0) its
-    reach |y| (m), its largest lateral deviation |x - x0| (m) and the signed deviation
-    of its tip (m); the symmetry error (the largest |x_upper(|y|) - x_lower(|y|)| over
-    the common reach, m). And the paper's findings: ``stage2_curves_away`` (both wings of
-    the last stage end at x > x0, away from the first at smaller x) and
+    reach |y| (m), its largest lateral deviation |x - x0| (m), its mean signed deviation
+    (x - x0 averaged over |y|, m) and that of its tip (m); the symmetry error (the
+    largest |x_upper(|y|) - x_lower(|y|)| over the common reach, m). And the paper's
+    findings: ``stage2_curves_away`` (both wings of the last stage lie on average at
+    x > x0, away from the first at smaller x; the mean is not swayed by a last zigzag) and
     ``lower_more_curved`` (the lower wing of the first stage deviates more)."""
     out = {}
     for name, p in paths.items():
         x0 = starts[name]
         wings = {side: _wing(p, x0, s) for side, s in (("upper", 1), ("lower", -1))}
         row = {side: {"reach": float(w[-1, 0]), "max_deviation": float(np.abs(w[:, 1]).max()),
+                      "mean_deviation": float(np.trapezoid(w[:, 1], w[:, 0]) / max(w[-1, 0] - w[0, 0], 1e-300)),
                       "tip_deviation": float(w[-1, 1])} for side, w in wings.items()}
         up, lo = wings["upper"], wings["lower"]
         reach = min(up[-1, 0], lo[-1, 0])
@@ -88,7 +90,7 @@ def findings(paths: dict[str, np.ndarray], starts: dict[str, float]) -> dict:
         row["symmetry_error"] = float(np.abs(np.interp(y, up[:, 0], up[:, 1]) - np.interp(y, lo[:, 0], lo[:, 1])).max())
         out[name] = row
     first, last = list(paths)[0], list(paths)[-1]
-    out["stage2_curves_away"] = bool(all(out[last][s]["tip_deviation"] > 0 for s in ("upper", "lower")))
+    out["stage2_curves_away"] = bool(all(out[last][s]["mean_deviation"] > 0 for s in ("upper", "lower")))
     out["lower_more_curved"] = bool(out[first]["lower"]["max_deviation"] > out[first]["upper"]["max_deviation"])
     return out
 

@@ -207,6 +207,9 @@ def _last_time(path: Path, comm: MPI.Comm) -> float:
     return comm.bcast(t, root=0)
 
 
+TIME_NUDGE = 1e-9  # relative: the output time of a step of Δt = 0 after the last one
+
+
 class FieldWriter:
     """ParaView output of one run into ``out_dir``: ``fields.xdmf``/``.h5`` (the
     background mesh once, then one time step per ``write``) and ``cut_NNNN.bp`` per
@@ -234,8 +237,12 @@ class FieldWriter:
 
     def write(self, state: State, step: int, t: float | None = None) -> list[Path]:
         """Write step ``step`` at time ``t`` (s; default: the step number, which
-        suits quasi-static growth). Returns the files written."""
+        suits quasi-static growth). A step at the time of the last one (a step of Δt = 0:
+        the closure of a staged run) is written ``TIME_NUDGE``·max(1, |t|) later, as the
+        time axis must increase. Returns the files written."""
         time = float(step if t is None else t)
+        if time == self.last_time:
+            time += TIME_NUDGE * max(1.0, abs(time))
         if time <= self.last_time:
             raise ValueError(f"output time {time} does not increase (last written: {self.last_time})")
         self.u.x.array[:] = state.u_bg.x.array

@@ -217,6 +217,12 @@ def _field_range(setup: Setup, rec: lp.Recorder, case) -> dict:
             "sense": "compression positive" if hydraulic else "tension positive"}
 
 
+def _value(v) -> float:
+    """A number of a step row (in memory, or read back from pressure.csv on a restart:
+    an empty cell, e.g. the pressure of a stage not pumping, is NaN)."""
+    return np.nan if v is None or v == "" else float(v)
+
+
 def _figures(setup: Setup, rec: lp.Recorder, out_dir: Path, case) -> None:
     from dolfrac import plot
 
@@ -234,5 +240,5 @@ def _figures(setup: Setup, rec: lp.Recorder, out_dir: Path, case) -> None:
         rows = rec.step_rows
         names = [i.name for i in rec.strategy.hm.injections]
         plot.plot_series(out_dir / "pressure.png", [float(r["t"]) for r in rows],
-                         {f"p at {n} (MPa)": [float(r.get(f"p_{n}", np.nan)) / 1e6 for r in rows] for n in names},
+                         {f"p at {n} (MPa)": [_value(r.get(f"p_{n}")) / 1e6 for r in rows] for n in names},
                          "time (s)", "pressure (MPa)", title=f"{case.name}: injection pressure")
