@@ -52,8 +52,12 @@ def test_field_writer_series(griffith, out):
     with io.FieldWriter(out, model) as fw:
         files = fw.write(st, 0) + fw.write(st, 1, t=2.5)
         with pytest.raises(ValueError, match="does not increase"):
-            fw.write(st, 2, t=2.5)
+            fw.write(st, 2, t=2.0)
     files += io.write_fields(out, model, st, 2, t=4.0)
+    with io.FieldWriter(out / "closure", model) as fw:  # a step of Δt = 0: 1e-9 s later
+        fw.write(st, 0, t=4.0)
+        fw.write(st, 1, t=4.0)
+        assert fw.last_time == 4.0 * (1 + io.TIME_NUDGE)
     assert all(_nonempty(f) for f in files)
     assert {f.name for f in files} == {"fields.xdmf", "fields.h5", "cut_0000.bp", "cut_0001.bp", "cut_0002.bp"}
     root = ET.parse(out / "fields.xdmf").getroot()
