@@ -66,6 +66,7 @@ __all__ = [
     "InSitu",
     "Material",
     "Mesh",
+    "Numerics",
     "Output",
     "Propagation",
     "Solver",
@@ -801,6 +802,25 @@ class Solver(_Section):
         return self
 
 
+DEFAULT_TIP_RADIUS_FACTOR = 8.0  # tip elements (README, "SIF refinement study": measured)
+
+
+class Numerics(_Section):
+    """``[numerics]``: the discretisation of the crack tips.
+
+    ``sif_radius`` (m): the largest interaction-integral domain radius before the caps
+    by the neighbouring features (0.9× the clearance to a cavity, another crack, the
+    boundary or a hole, and the straight part behind the tip); default: the crack scale
+    a_tip of each tip (the half-length of a crack with two tips, the length of one with
+    one), so that the domain keeps its size in metres as the mesh is refined
+    (``ElasticModel.sif_domain_radius``). ``tip_radius_factor``: the tip enrichment
+    radius in tip elements, at most half the crack scale
+    (``kinds.TipBranch.radius``)."""
+
+    sif_radius: Positive | None = None
+    tip_radius_factor: Annotated[Num, Field(ge=1, le=50)] = DEFAULT_TIP_RADIUS_FACTOR
+
+
 class Output(_Section):
     """``[output]``: which files to write besides summary.json."""
 
@@ -1016,6 +1036,7 @@ class Case(_Section):
     fluid: Fluid | None = None
     propagation: Propagation | None = None
     solver: Solver = Field(default_factory=Solver)
+    numerics: Numerics = Field(default_factory=Numerics)
     output: Output = Field(default_factory=Output)
 
     @property

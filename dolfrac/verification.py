@@ -15,6 +15,7 @@ from __future__ import annotations
 import functools
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 
 import numpy as np
 import ufl
@@ -382,14 +383,178 @@ def run(names=None) -> Iterator[dict]:
         yield from PROBLEMS[name]()
 
 
-STUDIES = {"griffith": (griffith, (0.2, 0.1, 0.05)), "sneddon": (sneddon, (0.16, 0.08, 0.04))}
-
-
 def study(name: str) -> Iterator[dict]:
-    """The problem on three meshes (coarse to fine); rows carry ``h`` (m)."""
+    """The refinement study of ``name`` (``STUDIES``): the SIF problems of
+    ``SIF_PROBLEMS`` on uniform and graded meshes, h = a/15, a/30, a/60, against their
+    conforming reference (``sif_study``; rows carry ``n``, ``mesh``, ``h_tip``, ``R``,
+    the signed ``error`` relative to the reference K_I and the ``spread``)."""
     if name not in STUDIES:
         raise ValueError(f"no refinement study for {name!r}; choose from {sorted(STUDIES)}")
-    fn, hs = STUDIES[name]
-    for h in hs:
-        for row in fn(h):
-            yield {**row, "h": h}
+    yield from STUDIES[name]()
+
+
+# -- SIF refinement studies: XFEM against a conforming-mesh reference of the same geometry --
+
+SIDE_NAMES = {LEFT: "left", RIGHT: "right", BOTTOM: "bottom", TOP: "top"}
+
+
+@dataclass(frozen=True)
+class SIFProblem:
+    """A static crack problem solved by the XFEM and by ``dolfrac.conforming`` (the
+    reference: P2 on a slit mesh graded to a/500 at the tips, within ~1e-5 of its own
+    refinement). ``bounds`` (m); ``cracks``: polylines (m); ``tractions``: boundary id →
+    (tx, ty) (Pa); ``pressures``: crack index → face pressure (Pa); ``rollers``:
+    (boundary id, component); ``points``: ((x, y), components) held at 0; ``voids``:
+    ((cx, cy), radius) level-set cavities (a hole of the conforming mesh); ``a``: the
+    crack scale (m, K is quoted against it); ``closed_form``: (K_I, K_II) of a formula,
+    for information (None: there is none)."""
+
+    bounds: tuple[float, float, float, float]
+    cracks: tuple
+    a: float
+    tractions: tuple = ()
+    pressures: tuple = ()
+    rollers: tuple = ()
+    points: tuple = ()
+    voids: tuple = ()
+    closed_form: tuple | None = None
+
+    def geometry(self) -> xfem.Geometry:
+        """The XFEM geometry: crack ends on or inside a void are penetrated mouths."""
+        from dolfrac.driver.setup import classify_ends
+
+        cavities = [Cavity.circle(c, r) for c, r in self.voids]
+        cracks, penetrated = [], {}
+        for k, pts in enumerate(self.cracks):
+            ends = classify_ends(np.asarray(pts, float), self.bounds, [], cavities)
+            cracks.append(Crack(pts, tip_start=ends[0][0] == "active", tip_end=ends[1][0] == "active"))
+            penetrated |= {(k, e): j for e, (state, j) in zip((0, -1), ends) if state == "penetrated"}
+        return xfem.Geometry(cracks, cavities, penetrated)
+
+
+def _inclined_points(a: float, beta_deg: float) -> tuple:
+    d = a * np.array([np.cos(np.radians(beta_deg)), np.sin(np.radians(beta_deg))])
+    return (tuple((-d).tolist()), tuple(d.tolist()))
+
+
+SIF_PROBLEMS: dict[str, SIFProblem] = {
+    # the verification problems above, exactly
+    "griffith": SIFProblem((-5.0, -15.0, 5.0, 15.0), (((-1.0, 0.0), (1.0, 0.0)),), 1.0,
+                           tractions=((TOP, (0.0, 1e6)),), rollers=((BOTTOM, 1),), points=(((0.0, -15.0), (0,)),),
+                           closed_form=(analytic.griffith_tada(1e6, 1.0, 10.0), 0.0)),
+    "edge": SIFProblem((0.0, -1.0, 1.0, 1.0), (((0.0, 0.0), (0.5, 0.0)),), 0.5,
+                       tractions=((TOP, (0.0, 1e6)), (BOTTOM, (0.0, -1e6))),
+                       points=(((1.0, -1.0), (0, 1)), ((1.0, 1.0), (0,))),
+                       closed_form=(analytic.edge_crack(1e6, 0.5, 1.0), 0.0)),
+    "inclined": SIFProblem((-5.0, -5.0, 5.0, 5.0), (_inclined_points(0.5, 30.0),), 0.5,
+                           tractions=((TOP, (0.0, 1e6)), (BOTTOM, (0.0, -1e6))),
+                           points=(((-5.0, -5.0), (0, 1)), ((5.0, -5.0), (1,))),
+                           closed_form=tuple(analytic.inclined_crack(1e6, 0.5, np.radians(30.0)))),
+    "sneddon": SIFProblem((-15.0, -15.0, 15.0, 15.0), (((-1.0, 0.0), (1.0, 0.0)),), 1.0, pressures=((0, 10e6),),
+                          points=(((-15.0, -15.0), (0, 1)), ((15.0, -15.0), (1,))),
+                          closed_form=(analytic.sneddon_KI(10e6, 1.0), 0.0)),
+    # no closed form
+    "void-crack": SIFProblem((-10.0, -10.0, 10.0, 10.0), (((1.0, 0.0), (2.0, 0.0)),), 1.0,
+                             tractions=((TOP, (0.0, 1e6)), (BOTTOM, (0.0, -1e6))),
+                             points=(((-10.0, -10.0), (0, 1)), ((10.0, -10.0), (1,))), voids=(((0.0, 0.0), 1.0),)),
+    "stacked": SIFProblem((-20.0, -20.0, 20.0, 20.0), (((-1.0, 0.5), (1.0, 0.5)), ((-1.0, -0.5), (1.0, -0.5))), 1.0,
+                          pressures=((0, 10e6), (1, 10e6)), points=(((-20.0, -20.0), (0, 1)), ((20.0, -20.0), (1,)))),
+    "finite-plate": SIFProblem((-0.0105, -0.0155, 0.0105, 0.0155), (_inclined_points(0.005, 30.0),), 0.005,
+                               tractions=((TOP, (0.0, 10e6)), (BOTTOM, (0.0, -10e6))),
+                               points=(((-0.0105, -0.0155), (0, 1)), ((0.0105, -0.0155), (1,)))),
+}
+
+
+@functools.lru_cache(maxsize=8)
+def sif_reference(name: str) -> dict:
+    """Conforming-mesh SIFs of ``SIF_PROBLEMS[name]``: {(crack, end): (K_I, K_II)} (end 0
+    or −1) on the mesh graded to a/500 at the tips, refined once (each triangle in four),
+    with ``change``, the largest |ΔK|/K between the two meshes (its accuracy)."""
+    from dolfrac import conforming as cf
+
+    pb = SIF_PROBLEMS[name]
+    a = pb.a
+    geo = cf.Geometry(pb.bounds, cracks=[cf.Crack(c) for c in pb.cracks],
+                      holes=[cf.Hole(c, r) for c, r in pb.voids])
+    x0, y0, x1, y1 = pb.bounds
+    sizes = cf.MeshSizes(min(x1 - x0, y1 - y0) / 8, 0.002 * a, 0.05 * a, 0.25)
+    sup = cf.Supports(rollers=tuple((SIDE_NAMES[b], c) for b, c in pb.rollers), points=tuple(pb.points))
+    loads = cf.Loads(tractions={SIDE_NAMES[b]: t for b, t in pb.tractions},
+                     crack_pressure=tuple(dict(pb.pressures).get(k, 0.0) for k in range(len(pb.cracks))))
+    K = []
+    for refine in (0, 1):
+        prob = cf.ElasticProblem(cf.build_mesh(geo, sizes, refine=refine), Material(E, NU), sup)
+        prob.solve(loads)
+        ii = cf.InteractionIntegral(prob)
+        K.append({(t.crack, -1 if t.end else 0): np.mean([(r.KI, r.KII) for r in ii.evaluate(t, cf.default_radii(t))],
+                                                          axis=0) for t in cf.tips(geo)})
+    scale = max(abs(v[0]) for v in K[1].values())
+    change = max(np.abs(K[1][k] - K[0][k]).max() / scale for k in K[1])
+    return {"K": K[1], "change": float(change)}
+
+
+def sif_mesh(pb: SIFProblem, h: float, graded: bool, comm=MPI.COMM_WORLD):
+    """The XFEM mesh of a refinement study, element size h (m) at the tips.
+    ``graded``: h in a disk of radius 2h around each tip, 4h along the cracks (and the
+    voids' walls), growing over a; else (uniform) h in the box of the cracks and voids
+    widened by a (the interaction-integral disks lie in it). Both grow over a to the
+    far-field size min(4h, a/4): with 8h, at most a/2, the far field alone made K_I of
+    the Griffith plate 1.6 % low at h = a/15."""
+    a = pb.a
+    x0, y0, x1, y1 = pb.bounds
+    segs = [(p, q) for c in pb.cracks for p, q in zip(c[:-1], c[1:])]
+    if graded:
+        tips = [t.position.tolist() for t in pb.geometry().tips()]
+        refine = [{"disk": [p, 2 * h], "h": h, "width": a} for p in tips]
+        refine += [{"segment": [list(p), list(q)], "h": 4 * h, "width": a} for p, q in segs]
+        refine += [{"ring": [list(c), r], "h": 4 * h, "width": a} for c, r in pb.voids]
+    else:
+        pts = np.array([p for c in pb.cracks for p in c] + [np.add(c, d) for c, r in pb.voids
+                                                              for d in ((-r, -r), (r, r))])
+        lo, hi = np.maximum(pts.min(axis=0) - a, (x0, y0)), np.minimum(pts.max(axis=0) + a, (x1, y1))
+        refine = [{"box": [*lo.tolist(), *hi.tolist()], "h": h, "width": a}]
+    return meshing.build("plate", comm=comm, width=x1 - x0, height=y1 - y0, h=min(4 * h, 0.25 * a),
+                         center=((x0 + x1) / 2, (y0 + y1) / 2), refine=refine)
+
+
+def sif_study_rows(name: str, n: int, graded: bool = False) -> Iterator[dict]:
+    """Rows of one XFEM solve of ``SIF_PROBLEMS[name]`` at tip element h = a/n against
+    the conforming reference: per tip, K_I and K_II errors relative to the reference
+    K_I (and to the closed form where there is one), the path-independence spread over
+    the three domain radii, the largest radius and the tip element."""
+    t0 = time.perf_counter()
+    pb = SIF_PROBLEMS[name]
+    ref = sif_reference(name)
+    md = sif_mesh(pb, pb.a / n, graded)
+    model = ElasticModel(md, Material(E, NU), Loads(tractions=dict(pb.tractions), pressures=dict(pb.pressures)),
+                         [Constraint(tuple(c), point=tuple(p)) for p, c in pb.points]
+                         + [Constraint((c,), boundary=b) for b, c in pb.rollers])
+    st = model.solve(pb.geometry())
+    mesh = "graded" if graded else "uniform"
+    for s in model.sifs(st):
+        K_ref = ref["K"][(s["crack"], s["end"])]
+        common = {"case": name, "mesh": mesh, "n": n, "tip": [s["crack"], s["end"]], "h_tip": st.es.tip_h[s["tip"]],
+                  "R": s["radii"][-1]["R"], "spread": s["spread"], "reference_change": ref["change"],
+                  "cells": md.mesh.topology.index_map(2).size_global,
+                  "time_s": round(time.perf_counter() - t0, 3)}
+        for i, mode in enumerate(("K_I", "K_II")):
+            err = (s[mode.replace("_", "")] - K_ref[i]) / abs(K_ref[0])  # relative to K_I
+            row = {**common, "quantity": f"{mode} crack {s['crack']} end {s['end']}, {mesh} h = a/{n}",
+                   "value": s[mode.replace("_", "")], "reference": float(K_ref[i]), "error": err,
+                   "rel_error": abs(err)}
+            if pb.closed_form is not None:
+                row["closed_form"] = float(pb.closed_form[i])
+            yield row
+
+
+SIF_STUDY_N = (15, 30, 60)  # tip elements per crack scale a
+
+
+def sif_study(name: str, ns=SIF_STUDY_N) -> Iterator[dict]:
+    """``sif_study_rows`` on uniform, then graded meshes, h = a/n for n in ``ns``."""
+    for graded in (False, True):
+        for n in ns:
+            yield from sif_study_rows(name, n, graded)
+
+
+STUDIES: dict[str, Callable[[], Iterator[dict]]] = {name: functools.partial(sif_study, name) for name in SIF_PROBLEMS}

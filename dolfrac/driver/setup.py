@@ -13,7 +13,7 @@ from dolfrac import meshing, xfem
 from dolfrac.forms.elasticity import Loads, Material
 from dolfrac.models.elastic import Constraint, ElasticModel
 from dolfrac.propagation import advance as adv
-from dolfrac.xfem.geometry import Cavity, Crack
+from dolfrac.xfem.geometry import GEOM_TOL, Cavity, Crack
 
 BOUNDARY_NAMES = ("left", "right", "bottom", "top")
 
@@ -55,6 +55,40 @@ def _inside(p, bounds, holes, tol=1e-12) -> bool:
     return all(np.hypot(p[0] - c[0], p[1] - c[1]) > r + tol for c, r in holes)
 
 
+def classify_ends(points: np.ndarray, bounds, holes, cavities: list[Cavity]) -> list[tuple[str, int | None]]:
+    """What each end (first, last) of a crack polyline ``points`` (m) is: ("active",
+    None), a tip in the rock; ("none", None), a mouth on or outside the outer boundary
+    or on or inside a meshed hole; ("penetrated", j), a mouth on the wall of, or inside,
+    the level-set cavity j: the crack runs into the cavity (penetration enrichment,
+    Eq. (9)), no tip there. "On the wall": |χ_j| within 1e-9 of the cavity's smaller
+    semi-axis (``Cavity.levelset``)."""
+    out = []
+    for p in (points[0], points[-1]):
+        if not _inside(p, bounds, holes):
+            out.append(("none", None))
+            continue
+        j = next((j for j, c in enumerate(cavities) if c.levelset(p[None])[0] <= GEOM_TOL * min(c.A, c.B)), None)
+        out.append(("active", None) if j is None else ("penetrated", j))
+    return out
+
+
+def crack_geometry(case, bounds, holes, cavities: list[Cavity]) -> xfem.Geometry:
+    """The cracks of a case with the state of their ends (``classify_ends``) and the
+    cavities: a crack end on or inside a cavity is a penetrated mouth
+    (``Geometry.penetrated[(k, end)] = j``, end 0 or −1), never a tip."""
+    cracks, penetrated = [], {}
+    for k, c in enumerate(case.crack):
+        pts = np.asarray(c.points, float)
+        ends = classify_ends(pts, bounds, holes, cavities)
+        crack = Crack(pts, tip_start=ends[0][0] == "active", tip_end=ends[1][0] == "active", kind=c.kind)
+        crack.state = [state for state, _ in ends]
+        for end, (state, j) in zip((0, -1), ends):
+            if state == "penetrated":
+                penetrated[(k, end)] = j
+        cracks.append(crack)
+    return xfem.Geometry(cracks, list(cavities), penetrated)
+
+
 def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None) -> Setup:
     """Mesh, material, loads, constraints, cracks and cavities of a validated case."""
     nf = [i for i, c in enumerate(case.crack) if c.kind == "NF"]
@@ -80,18 +114,12 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None) -> Setup:
     cons = [Constraint(comps[b.type], boundary=ids[b.boundary] if b.boundary else None,
                        point=tuple(b.point) if b.point else None) for b in case.bc]
     model = ElasticModel(md, mat, loads, cons, petsc_options=dict(case.solver.petsc_options),
-                         prefix=case.solver.prefix)
-    cracks = []
-    for c in case.crack:
-        pts = np.asarray(c.points, float)
-        cracks.append(Crack(pts, tip_start=_inside(pts[0], md.bounds, md.holes),
-                            tip_end=_inside(pts[-1], md.bounds, md.holes), kind=c.kind))
-        for e, flag in ((0, cracks[-1].tip_start), (1, cracks[-1].tip_end)):
-            cracks[-1].state[e] = "active" if flag else "none"
+                         prefix=case.solver.prefix, sif_radius=case.numerics.sif_radius,
+                         tip_radius_factor=case.numerics.tip_radius_factor)
     cavities = [Cavity(np.asarray(c.center, float), *c.axes, np.radians(c.angle_deg)) for c in case.cavity]
     obstacles = adv.Obstacles(md.bounds, list(md.holes), cavities)
     p = case.propagation
-    return Setup(model, xfem.Geometry(cracks, cavities), obstacles,
+    return Setup(model, crack_geometry(case, md.bounds, md.holes, cavities), obstacles,
                  p.increment if p else 0.0, p.max_steps if (p and case.kind != "static") else 0)
 
 

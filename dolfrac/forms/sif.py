@@ -11,6 +11,16 @@ where t = σ·ν = −p ν is the traction on the loaded crack faces (outward no
 the auxiliary Williams fields are traction free there. The J-integral
 J = ∫_A (σ_ij u_i,1 − W δ_1j) q,_j dA − ∫ t_i u_i,1 q dΓ cross-checks
 J = (K_I² + K_II²)/E'. The crack faces inside A are assumed straight (along e).
+
+The face terms are integrated by parts along the faces (``face_term``): u^aux,1 ∝ r^(−½)
+on the faces, and Gauss quadrature of r^(−½) on the facet at the tip is ~12 % off
+(3 points), which left K_I of a pressurised crack 0.3–0.7 % low on every mesh (the tip
+facet is a fixed fraction of the tip cell: the error does not fall with h). With q = 0
+at r = R and u^aux = 0 at the tip (and u continuous there, where t⁺ = −t⁻),
+
+    ∫_{Γ±} t_i u^aux_i,1 q dΓ = −∫_{Γ±} u^aux_i ∂₁(t_i q) dΓ = ∫_{Γ±} ∂₁(p q) u^aux·ν dΓ,
+
+whose integrand is ∝ √r at the tip (ν is constant on a straight face).
 """
 
 from __future__ import annotations
@@ -88,12 +98,22 @@ def j_integrand(grad_u, sigma, x, c: _TipConstants):
     return ufl.dot(grad_u * c.e, sigma * gq) - W * ufl.dot(c.e, gq)
 
 
-def face_aux_derivative(x, c: _TipConstants, mat: Material, S):
-    """∂u^aux/∂x₁ on the crack face of side S = ±1 (θ = Sπ, straight face)."""
+def face_aux_displacement(x, c: _TipConstants, mat: Material, S):
+    """u^aux on the crack face of side S = ±1 (θ = Sπ, straight face):
+    S (κ + 1) √(r/2π)/(2μ) (c_I x₂ + c_II x₁) (m per unit K^aux, x₁ = e, x₂ = e_z × e)."""
     e, n, x1, x2 = _frame(x, c)
     r = ufl.sqrt(x1**2 + x2**2)
-    g = -S * (mat.kappa + 1) / (4 * mat.shear_modulus * ufl.sqrt(2 * np.pi * r))
-    return g * (c.mode[0] * n + c.mode[1] * e)
+    f = S * (mat.kappa + 1) * ufl.sqrt(r / (2 * np.pi)) / (2 * mat.shear_modulus)
+    return f * (c.mode[0] * n + c.mode[1] * e)
+
+
+def face_term(p, u_face, x, c: _TipConstants, nu, sd: str):
+    """The integrand of ∫ t·∂₁u q dΓ on the face of side ``sd`` ('+'/'-') for the
+    traction t = −p ν of the pressure p (Pa, a UFL expression on the cut mesh,
+    unrestricted), ``u_face`` the displacement of that face (restricted) and ν the
+    facet normal (unrestricted): integrated by parts along the straight face,
+    ∂₁(p q)·(u·ν), regular where u ∝ √r (module docstring)."""
+    return ufl.dot(ufl.grad(p * weight(x, c)), c.e)(sd) * ufl.dot(u_face, nu(sd))
 
 
 class SIFEvaluator:
@@ -126,10 +146,8 @@ class SIFEvaluator:
         for p, tags in loaded:  # the face term: t = −p ν on the loaded faces inside the disk
             fcut = jcut = 0
             for sd in ("+", "-"):
-                t = -p(sd) * n(sd)
-                fcut += ufl.dot(t, face_aux_derivative(xc, self.cc, mat, S(sd))) * weight(xc, self.cc)(sd)
-                gu = ufl.grad(fields.facet_displacement(es, w, None))(sd)
-                jcut += ufl.dot(t, gu * self.cc.e) * weight(xc, self.cc)(sd)
+                fcut += face_term(p, face_aux_displacement(xc, self.cc, mat, S(sd)), xc, self.cc, n, sd)
+                jcut += face_term(p, fields.facet_displacement(es, w, sd), xc, self.cc, n, sd)
             I_cut, J_cut = I_cut - fcut * dS(tags), J_cut - jcut * dS(tags)
         self._ufl = {
             "I_bg": domain_integrand(gb, sb, xb, self.cb, mat),

@@ -26,6 +26,7 @@ from dolfrac.meshing import MeshData
 from dolfrac.xfem import cut, evaluate
 from dolfrac.xfem.background import Background
 from dolfrac.xfem.geometry import Geometry
+from dolfrac.xfem.kinds import TipBranch
 from dolfrac.xfem.space import EnrichedSpace
 
 
@@ -60,7 +61,14 @@ class ElasticModel:
                  constraints: list[Constraint], constitutive: Callable = el.linear_elastic,
                  petsc_options: dict | None = None, prefix: str = "dolfrac_",
                  cut_options: cut.CutOptions | None = None, tip_radius_factor: float = 2.0,
-                 quadrature_degree: int = 8):
+                 quadrature_degree: int = 8, sif_radius: float | None = None):
+        """``tip_radius_factor``: the tip enrichment radius in tip elements
+        (``kinds.TipBranch.radius``); ``sif_radius``: the largest interaction-integral
+        domain radius (m) before the caps of ``sif_domain_radius`` (None: the crack
+        scale a_tip of each tip)."""
+        if sif_radius is not None and not (np.isfinite(sif_radius) and sif_radius > 0):
+            raise ValueError(f"sif_radius must be a length > 0 (m) or None (got {sif_radius!r})")
+        self.sif_radius = sif_radius
         self.md, self.material, self.loads = md, material, loads
         self.bg = Background(md.mesh, md.facet_tags)
         self.constitutive = constitutive
@@ -145,14 +153,11 @@ class ElasticModel:
             self._affine = slv.is_affine(F_bg, u_bg) and slv.is_affine(F_cut, w)
         return (F_cut, F_faces) if self._affine else (F_cut + F_faces, None)
 
-    def sifs(self, state: State, radii: tuple[float, ...] = (0.6, 0.8, 1.0), r_max: float = 10.0) -> list[dict]:
+    def sifs(self, state: State, radii: tuple[float, ...] = (0.6, 0.8, 1.0)) -> list[dict]:
         """K_I, K_II (Pa·m^½) and J (J/m²) at each tip for the domain radii
-        R = f·R_max (f in ``radii``), R_max = min(``r_max``·h_tip, 0.9× the distance to
-        the nearest other discontinuity: cavity, other crack, outer boundary, meshed
-        hole, or the crack length behind the tip; and 0.9× the straight part behind the
-        tip, but not below 2 h_tip: the auxiliary fields assume straight faces inside
-        the domain, and a kink inside it spoils K_II). The reported K is that of the
-        largest radius; ``spread`` is the largest relative deviation between radii."""
+        R = f·R_max (f in ``radii``), R_max from ``sif_domain_radius``. The reported K
+        is that of the largest radius; ``spread`` is the largest relative deviation of
+        K_I between the radii (path independence)."""
         es = state.es
         if state.sif_evaluator is None:
             state.sif_evaluator = SIFEvaluator(es, self.material, state.u_bg, state.w, state.sigma_bg,
@@ -160,9 +165,7 @@ class ElasticModel:
         ev = state.sif_evaluator
         out = []
         for t, tip in enumerate(es.tips):
-            h = es.tip_h[t]
-            straight = es.geo.cracks[tip.crack].straight_length(tip.end)
-            R_max = min(r_max * h, 0.9 * self._clearance(es.geo, tip), max(0.9 * straight, 2.0 * h))
+            R_max = self.sif_domain_radius(es.geo, tip, es.tip_h[t])
             rows = ev.evaluate(tip, [f * R_max for f in radii])
             KI = np.array([r["KI"] for r in rows])
             ref = max(abs(KI[-1]), 1e-300)
@@ -172,7 +175,29 @@ class ElasticModel:
                         "spread": float(np.abs(KI - KI[-1]).max() / ref), "radii": rows})
         return out
 
+    def sif_domain_radius(self, geo: Geometry, tip, h: float) -> float:
+        """The largest interaction-integral domain radius R_max (m) of ``tip``, whose
+        cell has the size h (m):
+
+            R_max = min(R_0, 0.9·clearance, max(0.9·straight, 2h)),
+
+        R_0 = ``sif_radius``, or the crack scale a_tip (``kinds.TipBranch.crack_scale``:
+        the half-length of a crack with two tips, the depth of an edge crack); the
+        clearance is the distance to the nearest other discontinuity (``_clearance``),
+        and the straight part behind the tip (to the first kink) keeps the faces in the
+        disk straight, as the auxiliary fields assume, but not below 2h.
+
+        The domain has a fixed physical size: with R ∝ h (as before, 10 h) the disk held
+        the same number of elements on every mesh and the error of K did not fall under
+        refinement (0.3–0.5 % on the Griffith plate from h = a/15 to a/120). The error
+        falls as (h/R)^1.5 (``docs`` in README, refinement studies)."""
+        R0 = self.sif_radius if self.sif_radius is not None else TipBranch.crack_scale(geo, tip)
+        straight = geo.cracks[tip.crack].straight_length(tip.end)
+        return min(R0, 0.9 * self._clearance(geo, tip), max(0.9 * straight, 2.0 * h))
+
     def _clearance(self, geo: Geometry, tip) -> float:
+        """Distance (m) from the tip to the nearest other discontinuity: a cavity, another
+        crack, the outer boundary, a meshed hole, or the length of its own crack."""
         p = tip.position
         d = [geo.cracks[tip.crack].length]
         for cav in geo.cavities:

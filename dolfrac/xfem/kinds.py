@@ -49,7 +49,7 @@ class NodeContext:
     cls: cut.CellClassification
     tips: list[Tip]
     tip_h: list[float]  # size √(2·area) of each tip's cell (m)
-    tip_radius_factor: float = 2.0  # tip enrichment radius / tip_h (0: tip cell only)
+    tip_radius_factor: float = 2.0  # tip enrichment radius / tip_h, at most ½ a_tip (``TipBranch.radius``)
 
     def sum_over_support(self, values: np.ndarray) -> np.ndarray:
         return node_sum(self.bg.imap, self.bg.cell_nodes[: self.bg.n_owned], values)
@@ -171,9 +171,11 @@ class TipBranch:
     quadrature points (no symbolic atan2 in the kernels). On crack facets φ = 0, so
     F = (S√r, 0, 0, 0) with S = ±1 the side of the restricted cell.
 
-    Nodes: those of the cell containing the tip, plus all nodes within
-    ``tip_radius_factor``·h_tip of it (geometrical enrichment: with the topological
-    set alone the SIFs converge visibly slower), at most half the crack length.
+    Nodes: those of the cell containing the tip, plus all nodes within the enrichment
+    radius r_e = min(``tip_radius_factor``·h_tip, ½ a_tip) of it (``radius``; a_tip the
+    crack scale, ``crack_scale``): a disk of r_e/h_tip tip elements, geometrical (fixed
+    in metres) where ½ a_tip is the smaller. With the tip cell alone (topological) the
+    SIFs converge visibly slower; the cost grows as (r_e/h_tip)² enriched nodes.
     Limitation: θ jumps across the whole ray behind the tip, so a crack shorter than
     about two cells (the tip supports reach past the other tip) gets a spurious
     discontinuity beyond its far tip; such cracks are not resolved by the mesh anyway.
@@ -191,6 +193,23 @@ class TipBranch:
         return list(range(len(geo.tips())))
 
     @staticmethod
+    def crack_scale(geo: Geometry, tip: Tip) -> float:
+        """a_tip (m): the length of the tip's crack from the tip to its other end, or half
+        of it if that end is a tip too (the half-length a of a Griffith crack, the depth
+        a of an edge crack or of a crack from a cavity: the length of the K field)."""
+        crack = geo.cracks[tip.crack]
+        other = -1 if tip.end == 0 else 0
+        two_tips = (crack.tip_end if other == -1 else crack.tip_start) and (tip.crack, other) not in geo.penetrated
+        return crack.length / (2.0 if two_tips else 1.0)
+
+    @staticmethod
+    def radius(ctx: NodeContext, t: int) -> float:
+        """The enrichment radius r_e = min(tip_radius_factor·h_tip, ½ a_tip) (m) of tip t.
+        The branch cut of θ is a ray behind the tip: half the crack scale keeps the disk
+        behind the tip on the crack (beyond the far tip the ray is not a crack)."""
+        return min(ctx.tip_radius_factor * ctx.tip_h[t], 0.5 * TipBranch.crack_scale(ctx.geo, ctx.tips[t]))
+
+    @staticmethod
     def tip_node_masks(ctx: NodeContext) -> list[np.ndarray]:
         out = []
         for t, tip in enumerate(ctx.tips):
@@ -199,10 +218,7 @@ class TipBranch:
             if 0 <= c < ctx.bg.n_owned:
                 mark[c] = 1.0
             m = ctx.sum_over_support(mark)[:, 0] > 0
-            # the branch cut of θ is a ray behind the tip: keep the geometrical set
-            # within half the crack (beyond the far tip the ray is not a crack)
-            radius = min(ctx.tip_radius_factor * ctx.tip_h[t], 0.5 * ctx.geo.cracks[tip.crack].length)
-            m |= np.linalg.norm(ctx.bg.xn - tip.position, axis=1) < radius
+            m |= np.linalg.norm(ctx.bg.xn - tip.position, axis=1) < TipBranch.radius(ctx, t)
             out.append(m)
         return out
 
