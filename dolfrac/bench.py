@@ -1,4 +1,7 @@
-"""``dolfrac bench``: wall time per phase of a static XFEM solve, against a plain solve.
+"""``dolfrac bench``: wall time per phase of a static XFEM solve, against a plain solve
+(``--propagation``/``--hydraulic``: per step of whole driver runs, ``run_steps``;
+``--voids``: the cost of the void dofs and a quasi-static run with three voids,
+``run_voids``).
 
 The Griffith case of ``verification.griffith`` (plate 10 m × 30 m, centre crack
 (−1, 0)–(1, 0), E = 30 GPa, ν = 0.2, plane strain, 1 MPa on top, bottom roller and one
@@ -254,7 +257,7 @@ def measure(n_cells: int, comm=MPI.COMM_WORLD, cold_jit: bool = True, repeat: in
     sifs = model.sifs(state)
     t["SIF"] = _max(comm, time.perf_counter() - t0)
 
-    nnz = {"A": _nnz(problem.A), "K": _nnz(K)}
+    nnz = {"A": sum(_nnz(p.A) for p in problem._parts), "K": _nnz(K)}
     Acut = fpetsc.create_matrix(problem.J[1][1])
     nnz["A_cut"] = int(Acut.getInfo(PETSc.Mat.InfoType.GLOBAL_SUM)["nz_allocated"])
     Acut.destroy()
@@ -328,7 +331,7 @@ def table(rows: list[dict]):
 
 def run(sizes=(5000, 20000, 80000), propagation: bool = False, hydraulic: bool = False,
         json_path: Path | str | None = None, comm=MPI.COMM_WORLD, cold_jit: bool = True,
-        repeat: int = 2, warmup: bool = True, quiet: bool = False) -> dict:
+        repeat: int = 2, warmup: bool = True, quiet: bool = False, voids: bool = False) -> dict:
     """Run the static benchmark at each size (about that many cells); print the table
     (rank 0, stderr) and write the JSON document to ``json_path``; return it.
 
@@ -337,7 +340,9 @@ def run(sizes=(5000, 20000, 80000), propagation: bool = False, hydraulic: bool =
     ``cold_jit``: measure form creation with an empty FFCx cache at the first size (it
     compiles every kernel: about a minute or more). ``repeat``: KSP solves timed per
     size (best kept). ``propagation``/``hydraulic``: instead, time propagation steps
-    (``run_steps``)."""
+    (``run_steps``); ``voids``: instead, the cost of the void dofs (``run_voids``)."""
+    if voids:
+        return run_voids(json_path, comm, quiet)
     if propagation or hydraulic:
         return run_steps(propagation, hydraulic, json_path, comm, quiet)
     from rich.console import Console
@@ -402,20 +407,20 @@ def _step_case(kind: str, refine: int):
         if refine > 1:
             case = case.model_copy(update={"mesh": case.mesh.model_copy(update={"params": {"h": 0.078 / refine}})})
         return case
-    # one-wing KGD (the issue's benchmark): the left edge is the symmetry plane
-    # (u_x = 0), the fluid enters at the crack mouth; 0.5 m cells along the path and
-    # ~3,200 cells (35 steps of 0.5 m), or 0.25 m and ~12,400 cells (30 steps)
-    h, h_path, steps = (3.5, 0.5, 35) if refine == 1 else (1.65, 0.25, 30)
+    # one-wing KGD in the viscosity regime (K_m = 0.031): the left edge is the symmetry
+    # plane (u_x = 0), the fluid enters at the crack mouth; 0.5 m cells along the path
+    # (35 steps of 0.5 m), or 0.25 m (30 steps of 0.25 m, 4× the cells)
+    h_path, steps = (0.5, 35) if refine == 1 else (0.25, 30)
     return parse_case({
         "case": {"name": f"bench_kgd_one_wing_{refine}", "kind": "hydraulic"},
-        "mesh": {"generator": "plate", "params": {"width": 100.0, "height": 155.0, "center": [50.0, 0.0], "h": h,
-                                                   "refine": [{"segment": [[0.0, 0.0], [21.0, 0.0]], "h": h_path,
-                                                               "width": 4.0}]}},
-        "material": {"E_GPa": 30.0, "nu": 0.2, "K_IC_MPa_sqrtm": 2.0},
-        "bc": [{"boundary": "left", "type": "roller_x"}, {"type": "point_roller_y", "point": [100.0, -77.5]}],
-        "crack": [{"points": [[-0.1, 0.0], [2.0, 0.0]]}],
-        "fluid": {"mu": 1e-5, "Q_inj": 5e-5, "injection_point": [0.0, 0.0]},
-        "propagation": {"increment": 0.5, "max_steps": steps},
+        "mesh": {"generator": "plate", "params": {"width": 100.0, "height": 155.5, "center": [50.0, 0.0], "h": 5.0,
+                                                   "refine": [{"box": [0.0, -3.5, 30.0, 3.5], "h": h_path,
+                                                               "width": 10.0}]}},
+        "material": {"E_GPa": 20.0, "nu": 0.2, "K_IC_MPa_sqrtm": 0.1},
+        "bc": [{"boundary": "left", "type": "roller_x"}, {"type": "point_roller_y", "point": [0.0, -77.75]}],
+        "crack": [{"points": [[-0.1, 0.0], [2.75, 0.0]]}],
+        "fluid": {"mu": 0.1, "Q_inj": 5e-4, "injection_point": [0.0, 0.0]},
+        "propagation": {"increment": h_path, "max_steps": steps, "start": "moving"},
         "output": {"xdmf": False, "figure": False},
     })
 
@@ -470,6 +475,139 @@ def run_steps(propagation: bool, hydraulic: bool, json_path=None, comm=MPI.COMM_
                         f"{r.get('dt_search_per_step_s', 0.0):.3f}", f"{r.get('newton_per_step', 0.0):.1f}",
                         f"{r['peak_rss_MiB']:.0f}")
         Console(stderr=True).print(tab)
+        if json_path is not None:
+            Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+            Path(json_path).write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+# -- void dofs ---------------------------------------------------------------------------
+
+# Three circular level-set voids of radius 0.5 m in a 3 m square (centred at the origin);
+# the dofs of the nodes inside them have no stiffness and are held (``EnrichedProblem``).
+VOIDS = (((-0.8, 0.6), 0.5), ((0.8, 0.6), 0.5), ((0.0, -0.7), 0.5))
+# mesh size inside the voids (m) for about 4k, 17k, 36k and 70k held dofs; 0.06 m outside
+VOID_SIZES = (0.0327, 0.0156, 0.0107, 0.00765)
+VOID_PHASES = ("classify+node sets", "cut+integration mesh", "P", "forms", "assembly", "PtAP", "constraints",
+               "residual", "linear solve")
+VOID_STEP_TARGET = 1.0  # s per step of the quasi-static run at ≈30k cells (issue 16, item 7)
+
+
+def void_case(h_void: float | None = None, crack: bool = False, steps: int = 0) -> dict:
+    """The voids benchmark case (a dict for ``case.parse_case``): the 3 m square under 5 kPa
+    on top, bottom fixed, the three ``VOIDS``. With ``h_void`` the mesh is 0.06 m outside and
+    ``h_void`` inside the voids (a disk 0.1 m inside each wall, back to 0.06 m at the
+    wall): a static case whose held dofs grow as h_void⁻². Without it, the quasi-static
+    run: a uniform 0.0265 m mesh (≈30k cells), an edge crack from the left edge at
+    y = 0.1 m, ``steps`` steps of 0.06 m."""
+    params = {"width": 3.0, "height": 3.0, "h": 0.06 if h_void else 0.0265}
+    if h_void:
+        params["refine"] = [{"disk": [list(c), r - 0.1], "h": h_void, "width": 0.1} for c, r in VOIDS]
+    case = {"case": {"name": "bench_voids", "kind": "propagation" if crack else "static"},
+            "mesh": {"generator": "plate", "params": params},
+            "material": {"E_GPa": 30.0, "nu": 0.2, "K_IC_MPa_sqrtm": 1.0, "plane": "stress"},
+            "traction": [{"boundary": "top", "value": [0.0, 5000.0]}],
+            "bc": [{"boundary": "bottom", "type": "fixed"}],
+            "cavity": [{"center": list(c), "radius": r} for c, r in VOIDS],
+            "output": {"xdmf": False, "figure": False}}
+    if crack:
+        case["crack"] = [{"points": [[-1.55, 0.1], [-0.6, 0.1]]}]
+        case["propagation"] = {"increment": 0.06, "max_steps": steps}
+    return case
+
+
+def measure_voids(h_void: float, comm=MPI.COMM_WORLD) -> dict:
+    """One static solve of ``void_case(h_void)``: held dofs, the phases of the solve (s,
+    max over ranks; ``constraints`` is holding the held dofs in K) and its wall time."""
+    from dolfrac import driver
+    from dolfrac.case import parse_case
+
+    setup = driver.build(parse_case(void_case(h_void)), comm)
+    comm.Barrier()
+    t0 = time.perf_counter()
+    state = setup.model.solve(setup.geometry)
+    wall = _max(comm, time.perf_counter() - t0)
+    es, pb = state.es, state.problem
+    t = {**es.timings, **pb.timings}
+    row = {"h_void": h_void, "cells": int(setup.model.md.mesh.topology.index_map(2).size_global),
+           "held_dofs": int(comm.allreduce(len(pb.constraints.dofs), op=MPI.SUM)),
+           "void_dofs": int(comm.allreduce(len(es.void_dofs()), op=MPI.SUM)),
+           "dofs": int(es.columns.size_global), "solve_s": wall,
+           "times": {k: _max(comm, t.get(k, 0.0)) for k in VOID_PHASES}}
+    pb.destroy()
+    return row
+
+
+def step_times(case, comm=MPI.COMM_WORLD) -> tuple[list[dict], int]:
+    """Wall time (s, max over ranks) and phases of every step of a run of ``case`` (the
+    driver's loop, no output folder): ([{"step", "wall_s", "phases": {phase: s}}], cells).
+    The meshing is not in any step."""
+    from dolfrac import driver
+    from dolfrac.driver import loop as lp
+
+    timer = driver.setup.Timer()
+    setup = driver.build(case, comm, timer)
+    strategy, _ = driver.strategy_for(case, setup)
+    rows, seen = [], dict(timer.phases)
+    last = [time.perf_counter()]
+
+    def on_step(solved, recorder):
+        now = time.perf_counter()
+        phases = {k: v - seen.get(k, 0.0) for k, v in timer.phases.items()}
+        seen.update(timer.phases)
+        rows.append({"step": solved.step, "wall_s": _max(comm, now - last[0]),
+                     "phases": {k: _max(comm, v) for k, v in phases.items()}})
+        last[0] = now
+
+    lp.loop(setup, strategy, lp.Recorder(None, setup, strategy, comm=comm), timer, on_step=on_step)
+    return rows, int(setup.model.md.mesh.topology.index_map(2).size_global)
+
+
+def run_voids(json_path=None, comm=MPI.COMM_WORLD, quiet: bool = False, steps: int = 6) -> dict:
+    """The void dofs' cost: static solves with about 4k, 17k, 34k and 65k held dofs
+    (``VOID_SIZES``; a holding that reallocated K per held dof grew quadratically), and a
+    quasi-static run with the three voids at ≈30k cells, per step by phase: the first
+    step (which also cuts the cavities once: the cut is cached for the run) and the mean
+    of the others, against ``VOID_STEP_TARGET``. A warm-up solve at the first size and a
+    one-step warm-up run fill the FFCx cache."""
+    from dolfrac.case import parse_case
+
+    measure_voids(VOID_SIZES[0], comm)  # warm-up (not reported)
+    static = [measure_voids(h, comm) for h in VOID_SIZES]
+    step_times(parse_case(void_case(crack=True, steps=1)), comm)  # warm-up
+    rows, cells = step_times(parse_case(void_case(crack=True, steps=steps)), comm)
+    later = rows[1:]
+    names = sorted({k for r in rows for k in r["phases"]}, key=lambda k: (k not in VOID_PHASES, k))
+    run = {"cells": cells, "solves": len(rows), "steps": rows,
+           "first_step_s": rows[0]["wall_s"], "per_step_s": sum(r["wall_s"] for r in later) / len(later),
+           "mean_s": sum(r["wall_s"] for r in rows) / len(rows), "target_s": VOID_STEP_TARGET,
+           "per_step_phases_s": {k: sum(r["phases"].get(k, 0.0) for r in later) / len(later) for k in names}}
+    run["target_met"] = bool(run["per_step_s"] <= VOID_STEP_TARGET)
+    out = {"ranks": comm.size, "static": static, "quasi_static": run}
+    if comm.rank == 0 and not quiet:
+        import sys
+
+        from rich.console import Console
+        from rich.table import Table
+
+        console = Console(stderr=True, width=None if sys.stderr.isatty() else 200)
+        tab = Table(title="dolfrac bench --voids: static solves with three voids, wall time (s)")
+        for col in ("cells", "held dofs", "solve", *VOID_PHASES):
+            tab.add_column(col, justify="right")
+        for r in static:
+            tab.add_row(str(r["cells"]), str(r["held_dofs"]), f"{r['solve_s']:.3f}",
+                        *(f"{r['times'][k]:.4f}" for k in VOID_PHASES))
+        console.print(tab)
+        tab = Table(title=f"quasi-static run with three voids, {run['cells']} cells: wall time per step (s), "
+                          f"target {VOID_STEP_TARGET:g} s after the first step")
+        for col in ("step", "wall", *names):
+            tab.add_column(col, justify="right")
+        for r in rows:
+            tab.add_row(str(r["step"]), f"{r['wall_s']:.3f}", *(f"{r['phases'].get(k, 0.0):.3f}" for k in names))
+        tab.add_section()
+        tab.add_row("mean of steps ≥ 1", ("[green]" if run["target_met"] else "[red]") + f"{run['per_step_s']:.3f}",
+                    *(f"{run['per_step_phases_s'][k]:.3f}" for k in names))
+        console.print(tab)
         if json_path is not None:
             Path(json_path).parent.mkdir(parents=True, exist_ok=True)
             Path(json_path).write_text(json.dumps(out, indent=2) + "\n")

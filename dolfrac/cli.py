@@ -192,6 +192,33 @@ def run(
             if isinstance(value, (str, int, float, bool)) or value is None:
                 table.add_row(str(key), str(value))
         _err.print(table)
+    if summary and summary.get("stop_reason"):
+        _say(f"stopped: {summary['stop_reason']}", "green")
+
+
+@app.command()
+def study(
+    study_file: Annotated[Path, typer.Argument(metavar="STUDY.toml", help="Study file (TOML).")],
+    out: Annotated[Optional[Path], typer.Option(
+        "--out", "-o", help="Output folder (default: results/<study name>).")] = None,
+    workers: Annotated[Optional[int], typer.Option(
+        "--workers", "-j", min=1, help="Runs at once (default: the study's `workers`, else the cores).")] = None,
+):
+    """Run the cases of a study (a base case and its variations) in parallel processes,
+    resuming interrupted runs; write study.csv and the overlay figures."""
+    from dolfrac.case import CaseError
+    from dolfrac.study import load_study, run_study
+
+    try:
+        st = load_study(study_file)
+    except CaseError as exc:
+        _fail(exc, 2)
+    out_dir = out if out is not None else Path("results") / st.name
+    summaries = run_study(st, out_dir, workers)
+    failed = [r.name for r, s in zip(st.runs, summaries) if s.get("status") != "completed"]
+    _say(f"{len(st.runs) - len(failed)} of {len(st.runs)} runs completed; results in {out_dir}")
+    if failed:
+        _fail(f"failed runs: {', '.join(failed)}", 1)
 
 
 @app.command()
@@ -277,14 +304,18 @@ def bench(
         "--propagation", help="Also benchmark propagation steps.")] = False,
     hydraulic: Annotated[bool, typer.Option(
         "--hydraulic", help="Also benchmark fluid-driven (hydraulic) steps.")] = False,
+    voids: Annotated[bool, typer.Option(
+        "--voids", help="Instead, the cost of the void dofs: static solves with 4k-70k held dofs and a "
+                        "quasi-static run with three voids at 30k cells, per step by phase.")] = False,
     json_path: Annotated[Optional[Path], typer.Option(
         "--json", metavar="FILE", help="Write the timings to FILE as JSON.")] = None,
 ):
     """Benchmark dolfrac at several problem sizes (see dolfrac.bench)."""
     sizes_list = _parse_sizes(sizes)
     bench_mod = _import("dolfrac.bench")
+    extra = {"voids": True} if voids else {}
     try:
-        bench_mod.run(sizes=sizes_list, propagation=propagation, hydraulic=hydraulic, json_path=json_path)
+        bench_mod.run(sizes=sizes_list, propagation=propagation, hydraulic=hydraulic, json_path=json_path, **extra)
     except NotImplementedError as exc:
         _fail(exc, 2)
 

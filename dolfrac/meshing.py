@@ -16,9 +16,11 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     import dolfinx.mesh
+    import numpy as np
     from mpi4py import MPI
 
-GENERATORS = ("plate", "plate_with_hole", "panel", "base_case", "two_stage", "frictional_plate")
+GENERATORS = ("plate", "plate_with_hole", "plate_with_holes", "panel", "base_case", "two_stage",
+              "frictional_plate")
 DEFAULT_MAX_CELLS = 2_000_000  # case validation refuses larger meshes unless [mesh] max_cells
 
 _ROOT = 0
@@ -28,10 +30,12 @@ _ROOT = 0
 class MeshData:
     """A distributed 2D triangle mesh with its tags and domain description.
 
-    ``boundary_ids`` maps boundary names ("left", "right", "bottom", "top", "wellbore")
-    to facet tag values; ``bounds`` is (xmin, ymin, xmax, ymax); ``holes`` lists the
+    ``boundary_ids`` maps boundary names ("left", "right", "bottom", "top", "wellbore",
+    and the hole walls of ``plate_with_holes``: "hole0", ... or their given names) to
+    facet tag values; ``bounds`` is (xmin, ymin, xmax, ymax); ``holes`` lists the
     ``((cx, cy), radius)`` of meshed holes; ``info`` holds generator-specific extras
-    (e.g. ``crack_path``, ``cavity``, ``initial_fractures``, ``num_triangles``).
+    (e.g. ``crack_path``, ``cavity``, ``initial_fractures``, ``hole_names`` (in the
+    order of ``holes``), ``num_triangles``).
     """
 
     mesh: dolfinx.mesh.Mesh
@@ -100,6 +104,79 @@ def build(generator: str, comm: MPI.Comm | None = None, **params) -> MeshData:
                     holes=list(info["holes"]), info=extras)
 
 
+BOUNDARY_IDS = {"left": 1, "right": 2, "bottom": 3, "top": 4}  # as in meshes/generators.py
+
+
+def tensor_mesh(x_nodes, y_nodes, comm: MPI.Comm | None = None, diagonal: str = "right") -> MeshData:
+    """A structured triangle mesh on the tensor grid ``x_nodes`` × ``y_nodes`` (m, two
+    increasing arrays: graded spacing is allowed), each rectangle cut into two triangles
+    along ``diagonal`` ("right", "left", "crossed"...: ``dolfinx.mesh.DiagonalType``), with
+    the boundary ids of the gmsh generators (left 1, right 2, bottom 3, top 4). Every
+    node row lies exactly on a line y = y_nodes[j] (a crack can be put on one, or between
+    two)."""
+    import dolfinx.mesh as dmesh
+    import numpy as np
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD if comm is None else comm
+    xs, ys = np.asarray(x_nodes, float), np.asarray(y_nodes, float)
+    if xs.ndim != 1 or ys.ndim != 1 or len(xs) < 2 or len(ys) < 2 or np.any(np.diff(xs) <= 0) \
+            or np.any(np.diff(ys) <= 0):
+        raise ValueError("tensor_mesh: x_nodes and y_nodes must be increasing arrays of at least 2 values")
+    nx, ny = len(xs) - 1, len(ys) - 1
+    msh = dmesh.create_rectangle(comm, [np.array([0.0, 0.0]), np.array([float(nx), float(ny)])], [nx, ny],
+                                 dmesh.CellType.triangle, diagonal=getattr(dmesh.DiagonalType, diagonal),
+                                 ghost_mode=dmesh.GhostMode.shared_facet)
+    g = msh.geometry.x
+    g[:, 0] = xs[np.rint(g[:, 0]).astype(int)]
+    g[:, 1] = ys[np.rint(g[:, 1]).astype(int)]
+    tdim = 2
+    msh.topology.create_connectivity(tdim - 1, tdim)
+    x0, x1, y0, y1 = xs[0], xs[-1], ys[0], ys[-1]
+    tol = 1e-12 * max(x1 - x0, y1 - y0)
+    sides = {1: lambda x: np.abs(x[0] - x0) < tol, 2: lambda x: np.abs(x[0] - x1) < tol,
+             3: lambda x: np.abs(x[1] - y0) < tol, 4: lambda x: np.abs(x[1] - y1) < tol}
+    idx, val = [], []
+    for tag, marker in sides.items():
+        f = dmesh.locate_entities_boundary(msh, tdim - 1, marker)
+        idx.append(f)
+        val.append(np.full(len(f), tag, dtype=np.int32))
+    idx, val = np.concatenate(idx), np.concatenate(val)
+    order = np.argsort(idx, kind="stable")  # a corner facet keeps its first side's tag
+    idx, val = idx[order], val[order]
+    uniq, first = np.unique(idx, return_index=True)
+    ft = dmesh.meshtags(msh, tdim - 1, uniq.astype(np.int32), val[first])
+    nc = msh.topology.index_map(tdim).size_local + msh.topology.index_map(tdim).num_ghosts
+    ct = dmesh.meshtags(msh, tdim, np.arange(nc, dtype=np.int32), np.ones(nc, dtype=np.int32))
+    return MeshData(mesh=msh, cell_tags=ct, facet_tags=ft, boundary_ids=dict(BOUNDARY_IDS),
+                    bounds=(float(x0), float(y0), float(x1), float(y1)), holes=[], info={})
+
+
+def graded_nodes(a: float, b: float, h: float, lo: float, hi: float, growth: float = 1.2) -> np.ndarray:
+    """Node coordinates (m) covering [lo, hi]: spacing h on [a, b], growing by ``growth``
+    per cell outside it, up to the ends (the last cell stretched or shrunk to end there)."""
+    import numpy as np
+
+    n = max(int(round((b - a) / h)), 1)
+    core = np.linspace(a, b, n + 1)
+
+    def side(start, end, sign):
+        out, x, d = [], start, h
+        while sign * (end - x) > 1e-12 * abs(end - start + h):
+            d *= growth
+            x = x + sign * d
+            out.append(x)
+        if out:
+            out[-1] = end
+            if len(out) > 1 and sign * (out[-1] - out[-2]) < 0.5 * d / growth:  # too short a last cell
+                out.pop(-2)
+        return out
+
+    left = side(a, lo, -1)[::-1] if lo < a else []
+    right = side(b, hi, 1) if hi > b else []
+    return np.concatenate([left, core, right])
+
+
 # -- cell-count estimate (no gmsh) -------------------------------------------------------
 
 _TRIANGLE = math.sqrt(3.0) / 4.0  # area of the equilateral triangle of unit side
@@ -109,6 +186,7 @@ _TRIANGLE = math.sqrt(3.0) / 4.0  # area of the equilateral triangle of unit sid
 GENERATOR_DEFAULTS = {
     "plate": {"center": (0.0, 0.0), "refine": None},
     "plate_with_hole": {"hole_center": (0.0, 0.0), "hole_radius": 0.1, "h_hole": None, "refine": None},
+    "plate_with_holes": {"center": (0.0, 0.0), "refine": None},
     "panel": {"h": 0.078, "h_crack": None, "crack_band": 0.3},
     "base_case": {"h": 0.2, "h_hole": 0.02, "h_path": 0.04, "path_band": 0.5, "h_cavity": 0.05,
                   "cavity_band": 0.5},
@@ -129,6 +207,13 @@ def _as_plate(generator: str, params: dict) -> tuple[float, float, float, list]:
         h_hole = min(p["h"], 2 * math.pi * r / 32) if p["h_hole"] is None else p["h_hole"]
         wall = {"wall": r, "h": h_hole, "width": 10 * r}
         return p["width"], p["height"], p["h"], [wall, *(p["refine"] or [])]
+    if generator == "plate_with_holes":
+        walls = []
+        for hole in p["holes"]:
+            r = hole["radius"]
+            h_wall = min(p["h"], 2 * math.pi * r / 32) if hole.get("h") is None else hole["h"]
+            walls.append({"wall": r, "h": h_wall, "width": 10 * r if hole.get("width") is None else hole["width"]})
+        return p["width"], p["height"], p["h"], [*walls, *(p["refine"] or [])]
     if generator == "panel":
         crack = {"segment": [[0.0, 1.5], [2.2, 1.6]], "h": p["h_crack"], "width": p["crack_band"]}
         return 3.0, 3.0, p["h"], [] if p["h_crack"] is None else [crack]

@@ -140,6 +140,65 @@ def sneddon(h: float = 0.04) -> Iterator[dict]:
         yield _row("sneddon", f"K_I {side} tip", s["KI"], analytic.sneddon_KI(p, a), 0.015, t0)
 
 
+def propped(h: float = 0.04, S: float = 5e6) -> Iterator[dict]:
+    """The pack of a propped fracture (``forms.proppant``) on the Sneddon crack: the
+    opening w_o under p0 = 10 MPa gives w_p = w_o·c/η; under a far-field compression S
+    normal to the crack the faces close onto the pack. Discrete linearity makes the
+    same crack pressurised at P = S + (c/η)p0 under S the run with the same imposed
+    opening (its opening is (c/η)w_o exactly), and the pack stress uniform = P
+    (Sneddon). Checked: the aperture against w_p (L2, and at every Gauss point of the
+    crack facets), the mean pack stress over the central 80 % against P, and the rock stress
+    against that static run at the cell samples beyond 2h of the crack (largest
+    difference relative to (c/η)p0)."""
+    from dolfrac.forms.contact import ContactParameters, FaceContact
+    from dolfrac.forms.proppant import PackWidth, Proppant
+    from dolfrac.models.elastic import cell_stresses
+    from dolfrac.xfem import evaluate
+
+    t0 = time.perf_counter()
+    p0, a = 10e6, 1.0
+    pp = Proppant()
+    md = meshing.build("plate", width=30.0, height=30.0, h=0.3,
+                       refine=[{"segment": [[-1.5, 0.0], [1.5, 0.0]], "h": h, "width": 2.0}])
+    cons = [Constraint((0, 1), point=(-15.0, -15.0)), Constraint((1,), point=(15.0, -15.0))]
+    crack = Crack([[-a, 0.0], [a, 0.0]])
+    comm = md.mesh.comm
+    _, st = _solve(md, [crack], loads=Loads(pressures={0: p0}), constraints=cons)
+    x, wq, wts = (np.concatenate(comm.allgather(v)) for v in evaluate.crack_traces(st.es, st.w, 0))
+    pack = PackWidth.from_traces(crack.arc_length(x), pp.width(wq), evaluate.trace_points())
+    insitu = Loads(insitu=-np.diag([0.0, S]), insitu_boundaries=(LEFT, RIGHT, BOTTOM, TOP))
+    model = ElasticModel(md, Material(E, NU), insitu, cons)
+    kp = 100.0 * model.material.E_prime / model.bg.hmin
+    closed = model.solve(xfem.Geometry([crack]), FaceContact({0: ContactParameters(kp, kp / 100, np.radians(30.0))},
+                                                             offsets={0: pack}))
+    P = S + pp.concentration / pp.packing * p0
+    imposed = ElasticModel(md, Material(E, NU), Loads(insitu=insitu.insitu, insitu_boundaries=insitu.insitu_boundaries,
+                                                      pressures={0: P}), cons)
+    ref = imposed.solve(xfem.Geometry([crack]))
+    xg, wg, wtg = (np.concatenate(comm.allgather(v)) for v in evaluate.crack_traces(closed.es, closed.w, 0))
+    sg = crack.arc_length(xg)
+    wp = pack.at(sg)
+    yield _rel("propped", "aperture vs w_p, L2 over the crack",
+               np.sqrt(((wg - wp) ** 2 * wtg).sum() / (wp**2 * wtg).sum()), 0.01, t0)
+    yield _rel("propped", "aperture vs w_p, largest over the crack", np.abs(wg / wp - 1).max(), 0.01, t0)
+    mid = np.abs(sg - a) < 0.8 * a
+    sigma_n = kp * np.maximum(wp - wg, 0.0)
+    yield _row("propped", "mean pack stress (central 80 %) (Pa)", (sigma_n * wtg)[mid].sum() / wtg[mid].sum(), P,
+               0.01, t0)
+    xs, sig, size = cell_stresses(model, closed)
+    xr, sig_r, _ = cell_stresses(imposed, ref)
+    away = np.abs(crack.signed_distance(xs)) > 2 * h
+    d = comm.allreduce(float(np.abs(sig - sig_r)[away].max()) if away.any() else 0.0, op=MPI.MAX)
+    yield _rel("propped", "rock stress vs the imposed-opening run, largest / ((c/η)p0)",
+               d / (P - S), 0.01, t0)
+
+
+def _rel(case, quantity, err, tol, t0):
+    """A row whose value is itself a relative error (passes when value ≤ tolerance)."""
+    return {"case": case, "quantity": quantity, "value": float(err), "tolerance": tol, "pass": bool(err <= tol),
+            "time_s": round(time.perf_counter() - t0, 3)}
+
+
 def kirsch(h: float = 0.01, L: float = 20.0, base: float = 0.4, lams=(0.2, 0.8, 0.9)) -> Iterator[dict]:
     """Level-set hole a = 0.5 m (mesh not conforming) in an L = 20 m square under σH (x),
     σh (y) compression; hoop stress at r = 1.05a against the r-dependent formula."""
@@ -299,25 +358,38 @@ FRICTIONAL = {"a": 5.0, "theta": np.radians(50.0), "E": 20e9, "nu": 0.2, "sigma_
 FRICTIONAL_DIRECTION = np.array([np.cos(FRICTIONAL["theta"]), np.sin(FRICTIONAL["theta"])])  # along the crack
 
 
-def frictional_crack(phi: float, h: float = 0.2, L: float = 100.0, h_far: float = 2.0):
-    """The frictional crack of the paper's Section 3 (Fig. 9) and of verification.md: a
-    closed crack 2a = 10 m at 50° through the centre of an L square under σy = 5 MPa
-    compression on the top edge (bottom roller, bottom-left corner fixed in x),
-    E = 20 GPa, ν = 0.2, c_f = 0, k_N = k_T = 1e4 GPa/m, friction angle φ_f
-    (``forms.contact``); cells of h along the crack growing to h_far over 30 m (a
-    steeper grading makes it ~4 % too stiff). Returns (model, state, τ_eff) with
-    τ_eff = τ − tan φ_f σ_n of the resolved far-field stresses (Pa)."""
-    from dolfrac.forms.contact import NFParameters, nf_face_terms
-
+def frictional_case(phi_deg: float, h: float = 0.2, L: float = 100.0, h_far: float = 2.0) -> dict:
+    """The case file (as a dict) of the frictional crack of the paper's Section 3
+    (Fig. 9; ``demos/frictional_crack.toml`` is this case with φ_f = 18°): a closed
+    natural fracture 2a = 10 m at 50° through the centre of an L square under
+    σy = 5 MPa compression on the top edge (bottom roller, bottom-left corner fixed in
+    x), E = 20 GPa, ν = 0.2, plane strain, c_f = 0, k_N = k_T = 1e4 GPa/m, friction
+    angle ``phi_deg``; cells of h along the crack growing to h_far over 30 m (a
+    steeper grading makes it ~4 % too stiff)."""
     c, d = FRICTIONAL, FRICTIONAL_DIRECTION
-    md = meshing.build("plate", width=L, height=L, h=h_far,
-                       refine=[{"segment": [(-c["a"] * d).tolist(), (c["a"] * d).tolist()], "h": h, "width": 30.0}])
-    model = ElasticModel(md, Material(c["E"], c["nu"]), Loads(tractions={TOP: (0.0, -c["sigma_y"])}),
-                         [Constraint((1,), boundary=BOTTOM), Constraint((0,), point=(-L / 2, -L / 2))])
+    ends = [(-c["a"] * d).tolist(), (c["a"] * d).tolist()]
+    return {"case": {"name": "frictional_crack", "kind": "static"},
+            "mesh": {"generator": "plate", "params": {"width": L, "height": L, "h": h_far,
+                                                      "refine": [{"segment": ends, "h": h, "width": 30.0}]}},
+            "material": {"E": c["E"], "nu": c["nu"], "plane": "strain"},
+            "traction": [{"boundary": "top", "value": [0.0, -c["sigma_y"]]}],
+            "bc": [{"boundary": "bottom", "type": "roller_y"}, {"type": "point_roller_x", "point": [-L / 2, -L / 2]}],
+            "crack": [{"kind": "NF", "points": ends, "phi_f_deg": phi_deg, "cf": 0.0, "kN": c["k"], "kT": c["k"]}],
+            "output": {"figure": False}}
+
+
+def frictional_crack(phi: float, h: float = 0.2, L: float = 100.0, h_far: float = 2.0):
+    """``frictional_case`` solved as ``dolfrac run`` solves it (``driver.build`` and the
+    load-controlled step's contact solve). Returns (model, state, τ_eff) with
+    τ_eff = τ − tan φ_f σ_n of the resolved far-field stresses (Pa)."""
+    from dolfrac import driver
+    from dolfrac.case import parse_case
+
+    setup = driver.build(parse_case(frictional_case(float(np.degrees(phi)), h, L, h_far)))
+    st = driver.LoadControlled(setup.model, 0.0).solve_state(setup.geometry)
+    c = FRICTIONAL
     sn, tau = analytic.resolved_stresses(c["sigma_y"], c["theta"])
-    st = model.solve(xfem.Geometry([Crack([-c["a"] * d, c["a"] * d], kind="NF")], []),
-                     face_terms=nf_face_terms({0: NFParameters(c["k"], c["k"], phi)}))
-    return model, st, float(analytic.effective_shear(tau, sn, phi))
+    return setup.model, st, float(analytic.effective_shear(tau, sn, phi))
 
 
 @functools.lru_cache(maxsize=4)  # ``stick`` compares with the sliding case ``friction`` solved
@@ -359,6 +431,19 @@ def friction(h: float = 0.2, L: float = 100.0) -> Iterator[dict]:
     yield _row("friction", "normal jump / slip (mean)", r["normal"] / r["slip"], 0.0, 1e-3, t0, absolute=True)
 
 
+def closed(h: float = 0.2, L: float = 100.0) -> Iterator[dict]:
+    """The sliding frictional crack (``friction``): closed, so K_I = 0 (|K_I| ≤ 1 % of
+    |K_II|, the contact tractions in the interaction integral), and
+    K_II = τ_eff √(πa) (3 %), at both tips."""
+    t0 = time.perf_counter()
+    model, st, tau_eff = frictional_crack(FRICTION_PHI, h, L)
+    ref = tau_eff * np.sqrt(np.pi * FRICTIONAL["a"])
+    for s in model.sifs(st):
+        tip = "start" if s["end"] == 0 else "end"
+        yield _row("closed", f"|K_I|/|K_II|, {tip} tip", abs(s["KI"]) / abs(s["KII"]), 0.0, 0.01, t0, absolute=True)
+        yield _row("closed", f"|K_II| (Pa·m^½), {tip} tip", abs(s["KII"]), ref, 0.03, t0)
+
+
 def stick(h: float = 0.2, L: float = 100.0) -> Iterator[dict]:
     """φ_f = 55° (tan φ_f σ_n > τ): the crack sticks; its slip is < 1e-3 of the sliding
     case's (``_frictional_crack``)."""
@@ -370,7 +455,7 @@ def stick(h: float = 0.2, L: float = 100.0) -> Iterator[dict]:
 PROBLEMS: dict[str, Callable[..., Iterator[dict]]] = {
     "griffith": griffith, "edge": edge, "inclined": inclined, "sneddon": sneddon,
     "kirsch": kirsch, "inglis": inglis, "kink": kink, "kgd-k": kgd_k, "kgd-m": kgd_m, "volume": volume,
-    "friction": friction, "stick": stick,
+    "friction": friction, "stick": stick, "closed": closed, "propped": propped,
 }
 NAMES = list(PROBLEMS)
 
@@ -381,16 +466,6 @@ def run(names=None) -> Iterator[dict]:
         if name not in PROBLEMS:
             raise ValueError(f"unknown verification problem {name!r}; choose from {NAMES}")
         yield from PROBLEMS[name]()
-
-
-def study(name: str) -> Iterator[dict]:
-    """The refinement study of ``name`` (``STUDIES``): the SIF problems of
-    ``SIF_PROBLEMS`` on uniform and graded meshes, h = a/15, a/30, a/60, against their
-    conforming reference (``sif_study``; rows carry ``n``, ``mesh``, ``h_tip``, ``R``,
-    the signed ``error`` relative to the reference K_I and the ``spread``)."""
-    if name not in STUDIES:
-        raise ValueError(f"no refinement study for {name!r}; choose from {sorted(STUDIES)}")
-    yield from STUDIES[name]()
 
 
 # -- SIF refinement studies: XFEM against a conforming-mesh reference of the same geometry --
@@ -421,15 +496,10 @@ class SIFProblem:
 
     def geometry(self) -> xfem.Geometry:
         """The XFEM geometry: crack ends on or inside a void are penetrated mouths."""
-        from dolfrac.driver.setup import classify_ends
+        from dolfrac.driver.setup import crack_geometry
 
-        cavities = [Cavity.circle(c, r) for c, r in self.voids]
-        cracks, penetrated = [], {}
-        for k, pts in enumerate(self.cracks):
-            ends = classify_ends(np.asarray(pts, float), self.bounds, [], cavities)
-            cracks.append(Crack(pts, tip_start=ends[0][0] == "active", tip_end=ends[1][0] == "active"))
-            penetrated |= {(k, e): j for e, (state, j) in zip((0, -1), ends) if state == "penetrated"}
-        return xfem.Geometry(cracks, cavities, penetrated)
+        return crack_geometry(self.cracks, ["HF"] * len(self.cracks), self.bounds, [],
+                              [Cavity.circle(c, r) for c, r in self.voids])
 
 
 def _inclined_points(a: float, beta_deg: float) -> tuple:
@@ -557,4 +627,31 @@ def sif_study(name: str, ns=SIF_STUDY_N) -> Iterator[dict]:
             yield from sif_study_rows(name, n, graded)
 
 
-STUDIES: dict[str, Callable[[], Iterator[dict]]] = {name: functools.partial(sif_study, name) for name in SIF_PROBLEMS}
+def mesh_study(fn: Callable[..., Iterator[dict]], hs: tuple[float, ...]) -> Iterator[dict]:
+    """The problem ``fn`` on three meshes h in ``hs`` (m, coarse to fine; rows carry ``h``)."""
+    for h in hs:
+        for row in fn(h):
+            yield {**row, "h": h}
+
+
+STUDIES: dict[str, Callable[[], Iterator[dict]]] = {
+    **{name: functools.partial(sif_study, name) for name in SIF_PROBLEMS},
+    "closed": functools.partial(mesh_study, closed, (0.4, 0.2, 0.1)),
+}
+
+
+def study(name: str) -> Iterator[dict]:
+    """A refinement study (``dolfrac verify --study NAME``): for the problems of
+    ``SIF_PROBLEMS``, the SIFs on uniform and graded meshes, h = a/15, a/30, a/60,
+    against their conforming reference (``sif_study``; rows carry ``n``, ``mesh``,
+    ``h_tip``, ``R``, the signed ``error`` relative to the reference K_I and the
+    ``spread``); ``closed``: the problem on three meshes (``mesh_study``); or
+    ``robustness`` (``dolfrac.robustness.study``: KGD runs over meshes and paths)."""
+    if name == "robustness":
+        from dolfrac import robustness
+
+        yield from robustness.study()
+        return
+    if name not in STUDIES:
+        raise ValueError(f"no refinement study for {name!r}; choose from {sorted(STUDIES) + ['robustness']}")
+    yield from STUDIES[name]()

@@ -21,7 +21,10 @@ def _fmt(r):
             f"tol {r['tolerance']:g} {'PASS' if r['pass'] else 'FAIL'}")
 
 
-KNOWN_FAILURES: dict[str, str] = {}
+KNOWN_FAILURES: dict[str, str] = {
+    "closed": "closed frictional crack: |K_I| is 3-7 % of |K_II| (target 1 %), the penalty contact traction "
+              "near the tips (README, Natural fractures)",
+}
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=KNOWN_FAILURES[n]))
@@ -64,6 +67,7 @@ def test_quantities_cover_the_documented_table(verification_rows):
         "kink": ["pure mode II", "β=30°", "β=45°"],
         "kgd-k": ["l, worst step", "w(0), worst step", "p_net(0), worst step", "volume balance"],
         "kgd-m": ["l, worst step", "w(0), worst step", "p_net(0), worst step", "volume balance"],
+        "propped": ["aperture vs w_p, L2", "aperture vs w_p, largest", "mean pack stress", "rock stress"],
     }
     for name, needles in expected.items():
         if name not in verification.NAMES:

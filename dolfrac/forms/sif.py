@@ -7,12 +7,13 @@ q(r) = (1 − r²/R²)² for r < R (q = 1 at the tip, C¹ at r = R),
         − ∫_{Γ+ ∪ Γ−} t_i u^aux_i,1 q dΓ,
     K_I = E' I(mode I, K^aux = 1)/2,   K_II = E' I(mode II)/2,
 
-where t = σ·ν = −p ν is the traction on the loaded crack faces (outward normal ν);
-the auxiliary Williams fields are traction free there. The J-integral
+where t = σ·ν is the traction on the loaded crack faces (outward normal ν): −p ν of a
+pressure, the contact tractions of closed faces (``forms.contact``, t⁻ = −t⁺); the
+auxiliary Williams fields are traction free there. The J-integral
 J = ∫_A (σ_ij u_i,1 − W δ_1j) q,_j dA − ∫ t_i u_i,1 q dΓ cross-checks
 J = (K_I² + K_II²)/E'. The crack faces inside A are assumed straight (along e).
 
-The face terms are integrated by parts along the faces (``face_term``): u^aux,1 ∝ r^(−½)
+The pressure face terms are integrated by parts along the faces (``face_term``): u^aux,1 ∝ r^(−½)
 on the faces, and Gauss quadrature of r^(−½) on the facet at the tip is ~12 % off
 (3 points), which left K_I of a pressurised crack 0.3–0.7 % low on every mesh (the tip
 facet is a fixed fraction of the tip cell: the error does not fall with h). With q = 0
@@ -20,7 +21,9 @@ at r = R and u^aux = 0 at the tip (and u continuous there, where t⁺ = −t⁻)
 
     ∫_{Γ±} t_i u^aux_i,1 q dΓ = −∫_{Γ±} u^aux_i ∂₁(t_i q) dΓ = ∫_{Γ±} ∂₁(p q) u^aux·ν dΓ,
 
-whose integrand is ∝ √r at the tip (ν is constant on a straight face).
+whose integrand is ∝ √r at the tip (ν is constant on a straight face). The contact
+tractions (functions of the restricted jump, which UFL cannot differentiate along the
+face) keep the direct form ∫ t·u^aux,1 q dΓ.
 """
 
 from __future__ import annotations
@@ -107,6 +110,16 @@ def face_aux_displacement(x, c: _TipConstants, mat: Material, S):
     return f * (c.mode[0] * n + c.mode[1] * e)
 
 
+def face_aux_derivative(x, c: _TipConstants, mat: Material, S):
+    """∂u^aux/∂x₁ on the crack face of side S = ±1 (θ = Sπ, straight face):
+    −S (κ + 1)/(4μ √(2πr)) (c_I x₂ + c_II x₁) (per unit K^aux), the derivative of
+    ``face_aux_displacement``."""
+    e, n, x1, x2 = _frame(x, c)
+    r = ufl.sqrt(x1**2 + x2**2)
+    g = -S * (mat.kappa + 1) / (4 * mat.shear_modulus * ufl.sqrt(2 * np.pi * r))
+    return g * (c.mode[0] * n + c.mode[1] * e)
+
+
 def face_term(p, u_face, x, c: _TipConstants, nu, sd: str):
     """The integrand of ∫ t·∂₁u q dΓ on the face of side ``sd`` ('+'/'-') for the
     traction t = −p ν of the pressure p (Pa, a UFL expression on the cut mesh,
@@ -123,9 +136,13 @@ class SIFEvaluator:
     the solution fields. One compiled form per mesh and quantity serves every tip,
     radius and mode (all of them are ``fem.Constant``s)."""
 
-    def __init__(self, es, mat: Material, u_bg, w, sigma_bg, sigma_cut, pressures: dict[int, float] | None = None):
+    def __init__(self, es, mat: Material, u_bg, w, sigma_bg, sigma_cut, pressures: dict[int, float] | None = None,
+                 tractions: list[tuple] = ()):
         """The loaded crack faces: with a fluid, the pressure field on every HF
-        (``fields.pressure``); else ``pressures``, crack index → pressure (Pa)."""
+        (``fields.pressure``); else ``pressures``, crack index → pressure (Pa); and
+        ``tractions``, [(t, tags)]: the traction t(side) (UFL vector, Pa, on the face of
+        side '+' or '−') on the faces of ``tags``, e.g. the contact tractions of
+        ``forms.contact.FaceContact.tractions``."""
         self.es, self.mat = es, mat
         bg = es.bg
         self.cb, self.cc = _TipConstants.create(bg.mesh), _TipConstants.create(es.cmesh)
@@ -143,11 +160,19 @@ class SIFEvaluator:
         else:
             loaded = [(fem.Constant(es.cmesh, float(p)), (kinds.face_tag(k),)) for k, p in (pressures or {}).items()]
         I_cut = J_cut = 0
-        for p, tags in loaded:  # the face term: t = −p ν on the loaded faces inside the disk
+        for p, tags in loaded:  # the face term of t = −p ν on the loaded faces, by parts
             fcut = jcut = 0
             for sd in ("+", "-"):
                 fcut += face_term(p, face_aux_displacement(xc, self.cc, mat, S(sd)), xc, self.cc, n, sd)
                 jcut += face_term(p, fields.facet_displacement(es, w, sd), xc, self.cc, n, sd)
+            I_cut, J_cut = I_cut - fcut * dS(tags), J_cut - jcut * dS(tags)
+        for traction, tags in tractions:  # the face term of the contact tractions, directly
+            fcut = jcut = 0
+            for sd in ("+", "-"):
+                t = traction(sd)
+                fcut += ufl.dot(t, face_aux_derivative(xc, self.cc, mat, S(sd))) * weight(xc, self.cc)(sd)
+                gu = ufl.grad(fields.facet_displacement(es, w, None))(sd)
+                jcut += ufl.dot(t, gu * self.cc.e) * weight(xc, self.cc)(sd)
             I_cut, J_cut = I_cut - fcut * dS(tags), J_cut - jcut * dS(tags)
         self._ufl = {
             "I_bg": domain_integrand(gb, sb, xb, self.cb, mat),
@@ -158,7 +183,7 @@ class SIFEvaluator:
             sc = sigma_cut(ufl.sym(gc))
             I_cut += domain_integrand(gc, sc, xc, self.cc, mat) * dx(tag, degree=deg)
             J_cut += j_integrand(gc, sc, xc, self.cc) * dx(tag, degree=deg)
-        self.I_cut, self.J_cut = fem.form(I_cut), fem.form(J_cut)
+        self.I_cut, self.J_cut = fem.form(I_cut, jit_options=es.jit_options), fem.form(J_cut, jit_options=es.jit_options)
         self._bg_forms: dict = {}
 
     def _bg(self, name, cells):
@@ -189,15 +214,22 @@ class SIFEvaluator:
             s0 * crack.signed_distance(cent) > 0, 1.0, -1.0)
         self.side.x.scatter_forward()
         fI, fJ = self._bg("I_bg", cells), self._bg("J_bg", cells)
+        # the coefficients (fields, enrichment values, sides) are the same for every radius
+        # and mode: packed once (packing them at each of the 18 assemblies was a third of it)
+        packed = {id(f): fem.pack_coefficients(f) for f in (fI, fJ, self.I_cut, self.J_cut)}
+
+        def integral(f):
+            return fem.assemble_scalar(f, coeffs=packed[id(f)])
+
         rows = []
         for R in radii:
             out = {"R": R}
             for name, mode in (("KI", (1.0, 0.0)), ("KII", (0.0, 1.0))):
                 for c in (self.cb, self.cc):
                     c.set(tip.position, tip.direction, R, mode)
-                val = fem.assemble_scalar(fI) + fem.assemble_scalar(self.I_cut)
+                val = integral(fI) + integral(self.I_cut)
                 out[name] = comm.allreduce(val, op=MPI.SUM) * self.mat.E_prime / 2
-            J = fem.assemble_scalar(fJ) + fem.assemble_scalar(self.J_cut)
+            J = integral(fJ) + integral(self.J_cut)
             out["J"] = comm.allreduce(J, op=MPI.SUM)
             out["J_from_K"] = (out["KI"] ** 2 + out["KII"] ** 2) / self.mat.E_prime
             rows.append(out)
