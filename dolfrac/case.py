@@ -1024,9 +1024,6 @@ class Solver(_Section):
         return self
 
 
-DEFAULT_TIP_RADIUS_FACTOR = 8.0  # tip elements (README, "SIF refinement study": measured)
-
-
 class Numerics(_Section):
     """``[numerics]``: the discretisation of the crack tips.
 
@@ -1036,11 +1033,11 @@ class Numerics(_Section):
     a_tip of each tip (the half-length of a crack with two tips, the length of one with
     one), so that the domain keeps its size in metres as the mesh is refined
     (``ElasticModel.sif_domain_radius``). ``tip_radius_factor``: the tip enrichment
-    radius in tip elements, at most half the crack scale
-    (``kinds.TipBranch.radius``)."""
+    radius in tip elements, at most half the crack scale (``kinds.TipBranch.radius``);
+    default 8 (``kinds.TIP_RADIUS_FACTOR``)."""
 
     sif_radius: Positive | None = None
-    tip_radius_factor: Annotated[Num, Field(ge=1, le=50)] = DEFAULT_TIP_RADIUS_FACTOR
+    tip_radius_factor: Annotated[Num, Field(ge=1, le=50)] | None = None
 
 
 class Output(_Section):

@@ -563,6 +563,9 @@ def sif_reference(name: str) -> dict:
     return {"K": K[1], "change": float(change)}
 
 
+GRADED_DISK, GRADED_LINE = 1.0, 2.0  # graded meshes: h in a disk of radius a at the tips, 2h along the cracks
+
+
 def sif_mesh(pb: SIFProblem, h: float, graded: bool, comm=MPI.COMM_WORLD):
     """The XFEM mesh of a refinement study, element size h (m) at the tips.
     ``graded``: h in a disk of radius 2h around each tip, 4h along the cracks (and the
@@ -575,9 +578,9 @@ def sif_mesh(pb: SIFProblem, h: float, graded: bool, comm=MPI.COMM_WORLD):
     segs = [(p, q) for c in pb.cracks for p, q in zip(c[:-1], c[1:])]
     if graded:
         tips = [t.position.tolist() for t in pb.geometry().tips()]
-        refine = [{"disk": [p, 2 * h], "h": h, "width": a} for p in tips]
-        refine += [{"segment": [list(p), list(q)], "h": 4 * h, "width": a} for p, q in segs]
-        refine += [{"ring": [list(c), r], "h": 4 * h, "width": a} for c, r in pb.voids]
+        refine = [{"disk": [p, GRADED_DISK * a], "h": h, "width": a} for p in tips]
+        refine += [{"segment": [list(p), list(q)], "h": GRADED_LINE * h, "width": a} for p, q in segs]
+        refine += [{"ring": [list(c), r], "h": GRADED_LINE * h, "width": a} for c, r in pb.voids]
     else:
         pts = np.array([p for c in pb.cracks for p in c] + [np.add(c, d) for c, r in pb.voids
                                                               for d in ((-r, -r), (r, r))])

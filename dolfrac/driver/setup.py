@@ -124,9 +124,10 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None, md=None) -> Set
              "point_roller_x": (0,), "point_roller_y": (1,)}
     cons = [Constraint(comps[b.type], boundary=ids[b.boundary] if b.boundary else None,
                        point=tuple(b.point) if b.point else None) for b in case.bc]
+    num = case.numerics
     model = ElasticModel(md, mat, loads, cons, petsc_options=dict(case.solver.petsc_options),
-                         prefix=case.solver.prefix, sif_radius=case.numerics.sif_radius,
-                         tip_radius_factor=case.numerics.tip_radius_factor)
+                         prefix=case.solver.prefix, sif_radius=num.sif_radius,
+                         **({} if num.tip_radius_factor is None else {"tip_radius_factor": num.tip_radius_factor}))
     cavities = [Cavity(np.asarray(c.center, float), *c.axes, np.radians(c.angle_deg)) for c in case.cavity]
     geo = crack_geometry([c.points for c in case.crack], [c.kind for c in case.crack], md.bounds, md.holes,
                          cavities)

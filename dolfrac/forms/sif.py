@@ -13,17 +13,16 @@ auxiliary Williams fields are traction free there. The J-integral
 J = ∫_A (σ_ij u_i,1 − W δ_1j) q,_j dA − ∫ t_i u_i,1 q dΓ cross-checks
 J = (K_I² + K_II²)/E'. The crack faces inside A are assumed straight (along e).
 
-The pressure face terms are integrated by parts along the faces (``face_term``): u^aux,1 ∝ r^(−½)
+The face terms are integrated by parts along the faces (``face_term``): u^aux,1 ∝ r^(−½)
 on the faces, and Gauss quadrature of r^(−½) on the facet at the tip is ~12 % off
 (3 points), which left K_I of a pressurised crack 0.3–0.7 % low on every mesh (the tip
 facet is a fixed fraction of the tip cell: the error does not fall with h). With q = 0
-at r = R and u^aux = 0 at the tip (and u continuous there, where t⁺ = −t⁻),
+at r = R and u^aux = 0 at the tip (and, for J, u continuous there, where t⁻ = −t⁺),
 
-    ∫_{Γ±} t_i u^aux_i,1 q dΓ = −∫_{Γ±} u^aux_i ∂₁(t_i q) dΓ = ∫_{Γ±} ∂₁(p q) u^aux·ν dΓ,
+    ∫_{Γ±} t_i u_i,1 q dΓ = −∫_{Γ±} ∂₁(t_i q) u_i dΓ,
 
-whose integrand is ∝ √r at the tip (ν is constant on a straight face). The contact
-tractions (functions of the restricted jump, which UFL cannot differentiate along the
-face) keep the direct form ∫ t·u^aux,1 q dΓ.
+whose integrand is ∝ √r at the tip for a pressure (t = −p ν, ν constant on a straight
+face). The contact tractions keep the direct form (``face_term_direct``).
 """
 
 from __future__ import annotations
@@ -110,23 +109,20 @@ def face_aux_displacement(x, c: _TipConstants, mat: Material, S):
     return f * (c.mode[0] * n + c.mode[1] * e)
 
 
-def face_aux_derivative(x, c: _TipConstants, mat: Material, S):
-    """∂u^aux/∂x₁ on the crack face of side S = ±1 (θ = Sπ, straight face):
-    −S (κ + 1)/(4μ √(2πr)) (c_I x₂ + c_II x₁) (per unit K^aux), the derivative of
-    ``face_aux_displacement``."""
-    e, n, x1, x2 = _frame(x, c)
-    r = ufl.sqrt(x1**2 + x2**2)
-    g = -S * (mat.kappa + 1) / (4 * mat.shear_modulus * ufl.sqrt(2 * np.pi * r))
-    return g * (c.mode[0] * n + c.mode[1] * e)
-
-
-def face_term(p, u_face, x, c: _TipConstants, nu, sd: str):
+def face_term(traction, u_face, x, c: _TipConstants, sd: str):
     """The integrand of ∫ t·∂₁u q dΓ on the face of side ``sd`` ('+'/'-') for the
-    traction t = −p ν of the pressure p (Pa, a UFL expression on the cut mesh,
-    unrestricted), ``u_face`` the displacement of that face (restricted) and ν the
-    facet normal (unrestricted): integrated by parts along the straight face,
-    ∂₁(p q)·(u·ν), regular where u ∝ √r (module docstring)."""
-    return ufl.dot(ufl.grad(p * weight(x, c)), c.e)(sd) * ufl.dot(u_face, nu(sd))
+    traction ``traction(sd)`` (Pa, UFL vector on that face, differentiable along it)
+    and ``u_face`` the displacement of that face (restricted), integrated by parts along
+    the straight face: −∂₁(t q)·u, regular where u ∝ √r (module docstring)."""
+    return -ufl.dot(ufl.grad(traction(sd) * weight(x, c)(sd)) * c.e, u_face)
+
+
+def face_term_direct(traction, u_face, x, c: _TipConstants, sd: str):
+    """``face_term`` taken directly, t·∂₁u q, with ∂₁u^aux ∝ r^(−½): for the contact
+    tractions, which oscillate near the tip (penalty): their derivative along the face
+    made K_I of the closed crack of ``verification.closed`` 11 % of K_II at one tip
+    (directly: 5 %, h = a/25)."""
+    return ufl.dot(traction(sd), ufl.grad(u_face) * c.e) * weight(x, c)(sd)
 
 
 class SIFEvaluator:
@@ -159,20 +155,14 @@ class SIFEvaluator:
             loaded = [(fields.pressure(es, w), es.hf_tags)] if es.hf_tags else []
         else:
             loaded = [(fem.Constant(es.cmesh, float(p)), (kinds.face_tag(k),)) for k, p in (pressures or {}).items()]
+        loaded = [(lambda sd, p=p: -p(sd) * n(sd), tags, face_term) for p, tags in loaded]
+        loaded += [(t, tags, face_term_direct) for t, tags in tractions]
         I_cut = J_cut = 0
-        for p, tags in loaded:  # the face term of t = −p ν on the loaded faces, by parts
+        for traction, tags, term in loaded:  # the face term: t = −p ν, contact, on the loaded faces inside the disk
             fcut = jcut = 0
             for sd in ("+", "-"):
-                fcut += face_term(p, face_aux_displacement(xc, self.cc, mat, S(sd)), xc, self.cc, n, sd)
-                jcut += face_term(p, fields.facet_displacement(es, w, sd), xc, self.cc, n, sd)
-            I_cut, J_cut = I_cut - fcut * dS(tags), J_cut - jcut * dS(tags)
-        for traction, tags in tractions:  # the face term of the contact tractions, directly
-            fcut = jcut = 0
-            for sd in ("+", "-"):
-                t = traction(sd)
-                fcut += ufl.dot(t, face_aux_derivative(xc, self.cc, mat, S(sd))) * weight(xc, self.cc)(sd)
-                gu = ufl.grad(fields.facet_displacement(es, w, None))(sd)
-                jcut += ufl.dot(t, gu * self.cc.e) * weight(xc, self.cc)(sd)
+                fcut += term(traction, face_aux_displacement(xc, self.cc, mat, S(sd)), xc, self.cc, sd)
+                jcut += term(traction, fields.facet_displacement(es, w, sd), xc, self.cc, sd)
             I_cut, J_cut = I_cut - fcut * dS(tags), J_cut - jcut * dS(tags)
         self._ufl = {
             "I_bg": domain_integrand(gb, sb, xb, self.cb, mat),

@@ -28,7 +28,7 @@ from dolfrac.meshing import MeshData
 from dolfrac.xfem import cut, evaluate
 from dolfrac.xfem.background import Background
 from dolfrac.xfem.geometry import Geometry
-from dolfrac.xfem.kinds import TipBranch
+from dolfrac.xfem.kinds import TIP_RADIUS_FACTOR, TipBranch
 from dolfrac.xfem.space import EnrichedSpace
 
 
@@ -68,7 +68,7 @@ class ElasticModel:
     def __init__(self, md: MeshData, material: el.Material, loads: el.Loads,
                  constraints: list[Constraint], constitutive: Callable = el.linear_elastic,
                  petsc_options: dict | None = None, prefix: str = "dolfrac_",
-                 cut_options: cut.CutOptions | None = None, tip_radius_factor: float = 2.0,
+                 cut_options: cut.CutOptions | None = None, tip_radius_factor: float = TIP_RADIUS_FACTOR,
                  quadrature_degree: int = 8, sif_radius: float | None = None):
         """``tip_radius_factor``: the tip enrichment radius in tip elements
         (``kinds.TipBranch.radius``); ``sif_radius``: the largest interaction-integral

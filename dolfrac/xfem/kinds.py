@@ -41,6 +41,12 @@ def face_tag(k: int) -> int:
     return FACE_TAG + k
 
 
+# tip enrichment radius in tip elements (``TipBranch.radius``): on the Sneddon crack at
+# h = a/15 (verification.sif_study) the path-independence spread of K_I is 0.18 % with 2,
+# 0.16 % with 4 and 0.02 % with 8, the K_I error −0.27, −0.25 and −0.20 %
+TIP_RADIUS_FACTOR = 8.0
+
+
 @dataclass
 class NodeContext:
     """What node selection needs: the background, the cell classification and the
@@ -51,7 +57,7 @@ class NodeContext:
     cls: cut.CellClassification
     tips: list[Tip]
     tip_h: list[float]  # size √(2·area) of each tip's cell (m)
-    tip_radius_factor: float = 2.0  # tip enrichment radius / tip_h, at most ½ a_tip (``TipBranch.radius``)
+    tip_radius_factor: float = TIP_RADIUS_FACTOR  # tip enrichment radius / tip_h, at most ½ a_tip (``TipBranch.radius``)
 
     def sum_over_support(self, values: np.ndarray) -> np.ndarray:
         return node_sum(self.bg.imap, self.bg.cell_nodes[: self.bg.n_owned], values)

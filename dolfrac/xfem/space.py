@@ -33,7 +33,8 @@ from scipy import sparse
 from dolfrac.xfem import cut, intmesh
 from dolfrac.xfem.background import Background
 from dolfrac.xfem.geometry import Geometry
-from dolfrac.xfem.kinds import CUT_PLAIN, CUT_STD, CUT_TIP, REGISTRY, STD_REGION, NodeContext, face_tag
+from dolfrac.xfem.kinds import (CUT_PLAIN, CUT_STD, CUT_TIP, REGISTRY, STD_REGION, TIP_RADIUS_FACTOR, NodeContext,
+                                 face_tag)
 from dolfrac.xfem.layout import BlockLayout, node_forward
 
 O2_MAX_FIELDS = 6  # one crack: u_std, Heaviside, four branch functions (``jit_options``)
@@ -81,7 +82,7 @@ class EnrichedSpace:
 
     def __init__(self, bg: Background, geo: Geometry, registry: list | None = None,
                  opts: cut.CutOptions | None = None, quadrature_degree: int = 8,
-                 tip_radius_factor: float = 2.0, pressure: bool = False,
+                 tip_radius_factor: float = TIP_RADIUS_FACTOR, pressure: bool = False,
                  fluid_points: list[tuple[int, np.ndarray]] = (), pressure_scale: float = 1.0,
                  holes=()):
         """``pressure``: add the fluid pressure of the HF cracks (``fluid.FluidNetwork``)
