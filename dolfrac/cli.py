@@ -269,6 +269,7 @@ def verify(
 
 def _results_table(results) -> Table:
     columns = ["case", "quantity", "value", "reference", "rel_error", "tolerance", "pass"]
+    columns += ["spread"] if any("spread" in r for r in results) else []  # refinement studies of the SIFs
     table = Table(title="dolfrac verify")
     for col in columns:
         table.add_column(col, justify="right" if col not in ("case", "quantity") else "left")

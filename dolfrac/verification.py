@@ -590,21 +590,29 @@ def sif_mesh(pb: SIFProblem, h: float, graded: bool, comm=MPI.COMM_WORLD):
                          center=((x0 + x1) / 2, (y0 + y1) / 2), refine=refine)
 
 
-def sif_study_rows(name: str, n: int, graded: bool = False) -> Iterator[dict]:
-    """Rows of one XFEM solve of ``SIF_PROBLEMS[name]`` at tip element h = a/n against
-    the conforming reference: per tip, K_I and K_II errors relative to the reference
-    K_I (and to the closed form where there is one), the path-independence spread over
-    the three domain radii, the largest radius and the tip element."""
-    t0 = time.perf_counter()
-    pb = SIF_PROBLEMS[name]
-    ref = sif_reference(name)
+def sif_solve(pb: SIFProblem, n: int, graded: bool = False) -> tuple[list[dict], object, object]:
+    """The XFEM solve of ``pb`` on ``sif_mesh`` at tip element h = a/n: (the SIFs of
+    ``ElasticModel.sifs``, the state, the mesh)."""
     md = sif_mesh(pb, pb.a / n, graded)
     model = ElasticModel(md, Material(E, NU), Loads(tractions=dict(pb.tractions), pressures=dict(pb.pressures)),
                          [Constraint(tuple(c), point=tuple(p)) for p, c in pb.points]
                          + [Constraint((c,), boundary=b) for b, c in pb.rollers])
     st = model.solve(pb.geometry())
+    return model.sifs(st), st, md
+
+
+def sif_study_rows(name: str, n: int, graded: bool = False) -> Iterator[dict]:
+    """Rows of one XFEM solve of ``SIF_PROBLEMS[name]`` at tip element h = a/n against
+    the conforming reference: per tip, K_I and K_II errors relative to the reference
+    K_I (and to the closed form where there is one), checked against ``sif_tolerance``,
+    the path-independence spread over the three domain radii, the largest radius and
+    the tip element."""
+    t0 = time.perf_counter()
+    ref = sif_reference(name)
+    pb = SIF_PROBLEMS[name]
+    sifs, st, md = sif_solve(pb, n, graded)
     mesh = "graded" if graded else "uniform"
-    for s in model.sifs(st):
+    for s in sifs:
         K_ref = ref["K"][(s["crack"], s["end"])]
         common = {"case": name, "mesh": mesh, "n": n, "tip": [s["crack"], s["end"]], "h_tip": st.es.tip_h[s["tip"]],
                   "R": s["radii"][-1]["R"], "spread": s["spread"], "reference_change": ref["change"],
@@ -612,15 +620,22 @@ def sif_study_rows(name: str, n: int, graded: bool = False) -> Iterator[dict]:
                   "time_s": round(time.perf_counter() - t0, 3)}
         for i, mode in enumerate(("K_I", "K_II")):
             err = (s[mode.replace("_", "")] - K_ref[i]) / abs(K_ref[0])  # relative to K_I
+            tol = sif_tolerance(n)
             row = {**common, "quantity": f"{mode} crack {s['crack']} end {s['end']}, {mesh} h = a/{n}",
                    "value": s[mode.replace("_", "")], "reference": float(K_ref[i]), "error": err,
-                   "rel_error": abs(err)}
+                   "rel_error": abs(err), "tolerance": tol, "pass": bool(abs(err) <= tol)}
             if pb.closed_form is not None:
                 row["closed_form"] = float(pb.closed_form[i])
             yield row
 
 
 SIF_STUDY_N = (15, 30, 60)  # tip elements per crack scale a
+
+
+def sif_tolerance(n: int) -> float:
+    """The target |K error|/K_I of issue 12 at tip element h = a/n: 0.3 % at moderate
+    meshes (a/15 to a/59), 0.1 % at fine ones (a/60 and finer)."""
+    return 1e-3 if n >= 60 else 3e-3
 
 
 def sif_study(name: str, ns=SIF_STUDY_N) -> Iterator[dict]:

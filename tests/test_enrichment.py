@@ -93,10 +93,13 @@ def _crossed_cells(cx, crack):
 
 
 def _tip_nodes_reference(es, t):
+    """The tip cell's nodes and those within min(factor·h_t, a/2) of the tip (a: the half
+    length of the crack, whose two ends are tips)."""
     tip = es.tips[t]
     c = es.cls.tip_cell[t]
     h_t = np.sqrt(2 * es.cls.area[c])
-    near = np.linalg.norm(es.bg.xn - tip.position, axis=1) < es.ctx.tip_radius_factor * h_t
+    radius = min(es.ctx.tip_radius_factor * h_t, 0.25 * es.geo.cracks[tip.crack].length)
+    near = np.linalg.norm(es.bg.xn - tip.position, axis=1) < radius
     near[es.bg.cell_nodes[c]] = True
     return set(np.nonzero(near)[0].tolist()), h_t
 

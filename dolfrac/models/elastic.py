@@ -32,6 +32,9 @@ from dolfrac.xfem.kinds import TIP_RADIUS_FACTOR, TipBranch
 from dolfrac.xfem.space import EnrichedSpace
 
 
+SIF_MIN_CELLS = 8.0  # the default SIF domain radius in tip elements, at least (``sif_domain_radius``)
+
+
 @dataclass(frozen=True)
 class Constraint:
     """Zero displacement of components ``comps`` (0: x, 1: y) on boundary ``boundary``
@@ -231,17 +234,22 @@ class ElasticModel:
 
             R_max = min(R_0, 0.9·clearance, max(0.9·straight, 2h)),
 
-        R_0 = ``sif_radius``, or the crack scale a_tip (``kinds.TipBranch.crack_scale``:
-        the half-length of a crack with two tips, the depth of an edge crack); the
-        clearance is the distance to the nearest other discontinuity (``_clearance``),
-        and the straight part behind the tip (to the first kink) keeps the faces in the
-        disk straight, as the auxiliary fields assume, but not below 2h.
+        R_0 = ``sif_radius``, or by default max(a_tip, 8h): the crack scale a_tip
+        (``kinds.TipBranch.crack_scale``: the half-length of a crack with two tips, the
+        depth of an edge crack or of a crack from a cavity), but at least
+        ``SIF_MIN_CELLS`` tip elements on meshes too coarse for the crack (there K is a
+        few % off anyway; with R = a = 4h the K_I of a crack 1e-7 h off a grid line
+        differed by 0.31 % from the one on it). The clearance is the distance to the
+        nearest other discontinuity (``_clearance``); the straight part behind the tip
+        (to the first kink) keeps the faces in the disk straight, as the auxiliary
+        fields assume, but not below 2h.
 
-        The domain has a fixed physical size: with R ∝ h (as before, 10 h) the disk held
-        the same number of elements on every mesh and the error of K did not fall under
-        refinement (0.3–0.5 % on the Griffith plate from h = a/15 to a/120). The error
-        falls as (h/R)^1.5 (``docs`` in README, refinement studies)."""
-        R0 = self.sif_radius if self.sif_radius is not None else TipBranch.crack_scale(geo, tip)
+        The domain has a fixed size in metres once h < a_tip/8: with R ∝ h (before,
+        10h) the disk held the same elements on every mesh and the error of K did not
+        fall under refinement; with R = a_tip it falls as h^1.5–h^2 (README, "SIF
+        convergence")."""
+        R0 = self.sif_radius if self.sif_radius is not None else max(TipBranch.crack_scale(geo, tip),
+                                                                      SIF_MIN_CELLS * h)
         straight = geo.cracks[tip.crack].straight_length(tip.end)
         return min(R0, 0.9 * self._clearance(geo, tip), max(0.9 * straight, 2.0 * h))
 
