@@ -568,11 +568,13 @@ GRADED_DISK, GRADED_LINE = 1.0, 2.0  # graded meshes: h in a disk of radius a at
 
 def sif_mesh(pb: SIFProblem, h: float, graded: bool, comm=MPI.COMM_WORLD):
     """The XFEM mesh of a refinement study, element size h (m) at the tips.
-    ``graded``: h in a disk of radius 2h around each tip, 4h along the cracks (and the
-    voids' walls), growing over a; else (uniform) h in the box of the cracks and voids
-    widened by a (the interaction-integral disks lie in it). Both grow over a to the
-    far-field size min(4h, a/4): with 8h, at most a/2, the far field alone made K_I of
-    the Griffith plate 1.6 % low at h = a/15."""
+    ``graded``: h in a disk of radius a around each tip (the interaction-integral
+    domain: with h in a disk of a/4 only, K_I of Sneddon's crack was 0.5 % low at
+    a/15), 2h along the cracks, h along the voids' walls (at 2h, K_I of the crack at a
+    void was 0.33 % low at a/15, at h 0.28 %), growing over a; else (uniform) h in the
+    box of the cracks and voids widened by a. Both grow over a to the far-field size
+    min(4h, a/4): with 8h, at most a/2, the far field alone made K_I of the Griffith
+    plate 1.6 % low at h = a/15."""
     a = pb.a
     x0, y0, x1, y1 = pb.bounds
     segs = [(p, q) for c in pb.cracks for p, q in zip(c[:-1], c[1:])]
@@ -580,7 +582,7 @@ def sif_mesh(pb: SIFProblem, h: float, graded: bool, comm=MPI.COMM_WORLD):
         tips = [t.position.tolist() for t in pb.geometry().tips()]
         refine = [{"disk": [p, GRADED_DISK * a], "h": h, "width": a} for p in tips]
         refine += [{"segment": [list(p), list(q)], "h": GRADED_LINE * h, "width": a} for p, q in segs]
-        refine += [{"ring": [list(c), r], "h": GRADED_LINE * h, "width": a} for c, r in pb.voids]
+        refine += [{"ring": [list(c), r], "h": h, "width": a} for c, r in pb.voids]
     else:
         pts = np.array([p for c in pb.cracks for p in c] + [np.add(c, d) for c, r in pb.voids
                                                               for d in ((-r, -r), (r, r))])

@@ -23,7 +23,7 @@ from dolfrac.forms.elasticity import Loads, Material
 from dolfrac.models.elastic import ElasticModel
 from dolfrac.xfem.geometry import Cavity
 
-MODERATE, FINE = 3e-3, 1e-3  # |K error| / K_I at h = a/15 and at a/60 (issue 12)
+MODERATE = verification.sif_tolerance(15)  # |K error| / K_I at h = a/15 (issue 12)
 SPREAD = 1e-3  # path independence over the domain radii
 BOX = (-10.0, -10.0, 10.0, 10.0)
 VOID = [Cavity.circle((0.0, 0.0), 1.0)]
@@ -139,21 +139,25 @@ def _table(rows):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(verification.SIF_PROBLEMS))
 def test_sif_refinement_study(name):
-    """K_I and K_II errors fall monotonically from a/15 to a/60 on uniform and graded
-    meshes, to ≤ 0.3 % at a/15 and ≤ 0.1 % at a/60; the spread over the radii ≤ 0.1 %
+    """K_I errors fall monotonically from a/15 to a/60 on uniform and graded meshes (and
+    K_II errors where K_II is at least a tenth of K_I), to ≤ 0.3 % at a/15 and a/30 and
+    ≤ 0.1 % at a/60 (``verification.sif_tolerance``); the spread over the radii ≤ 0.1 %
     from a/30 on; the reference is converged to ≤ 0.05 %."""
-    assert verification.sif_reference(name)["change"] <= 5e-4
+    ref = verification.sif_reference(name)
+    assert ref["change"] <= 5e-4
     rows = {}
     for r in verification.study(name):
         key = (r["mesh"], tuple(r["tip"]), r["n"])
         rows.setdefault(key, {k: r[k] for k in ("case", "mesh", "n", "tip", "spread", "R")})
         rows[key][r["quantity"].split()[0]] = r["error"]
+        assert r["pass"], r["quantity"]
     _table(rows.values())
     for (mesh, tip, n), r in rows.items():
-        assert abs(r["K_I"]) <= (MODERATE if n < 60 else FINE) and abs(r["K_II"]) <= (MODERATE if n < 60 else FINE)
         if n >= 30:
-            assert r["spread"] <= SPREAD
-    for (mesh, tip, n), r in rows.items():
+            assert r["spread"] <= SPREAD, (mesh, tip, n)
         coarser = rows.get((mesh, tip, n // 2))
-        if coarser is not None:
-            assert abs(r["K_I"]) < abs(coarser["K_I"]), (mesh, tip, n)
+        if coarser is None:
+            continue
+        modes = ["K_I"] + (["K_II"] if abs(ref["K"][tip][1]) >= 0.1 * abs(ref["K"][tip][0]) else [])
+        for mode in modes:
+            assert abs(r[mode]) < abs(coarser[mode]), (mesh, tip, n, mode)

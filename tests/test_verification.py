@@ -22,8 +22,9 @@ def _fmt(r):
 
 
 KNOWN_FAILURES: dict[str, str] = {
-    "closed": "closed frictional crack: |K_I| is 3-7 % of |K_II| (target 1 %), the penalty contact traction "
-              "near the tips (README, Natural fractures)",
+    "closed": "closed frictional crack: |K_I| is 1.4 % and 5.1 % of |K_II| (target 1 %), path independent "
+              "(spread 0.2-0.9 %): the penalty interpenetration near the tips, not the integral "
+              "(README, Natural fractures; SIF convergence)",
 }
 
 

@@ -21,8 +21,9 @@ at r = R and u^aux = 0 at the tip (and, for J, u continuous there, where t⁻ = 
 
     ∫_{Γ±} t_i u_i,1 q dΓ = −∫_{Γ±} ∂₁(t_i q) u_i dΓ,
 
-whose integrand is ∝ √r at the tip for a pressure (t = −p ν, ν constant on a straight
-face). The contact tractions keep the direct form (``face_term_direct``).
+whose integrand is ∝ √r at the tip for a constant pressure (t = −p ν, ν constant on a
+straight face). The fluid pressure field and the contact tractions keep the direct form
+(``face_term_direct``).
 """
 
 from __future__ import annotations
@@ -118,10 +119,12 @@ def face_term(traction, u_face, x, c: _TipConstants, sd: str):
 
 
 def face_term_direct(traction, u_face, x, c: _TipConstants, sd: str):
-    """``face_term`` taken directly, t·∂₁u q, with ∂₁u^aux ∝ r^(−½): for the contact
+    """``face_term`` taken directly, t·∂₁u q, with ∂₁u^aux ∝ r^(−½). For the contact
     tractions, which oscillate near the tip (penalty): their derivative along the face
     made K_I of the closed crack of ``verification.closed`` 11 % of K_II at one tip
-    (directly: 5 %, h = a/25)."""
+    (directly: 5 %, h = a/25). For the fluid pressure field: by parts, the first step
+    of ``verification.kgd_k`` grew at 20 % too low a pressure (l = 0.6 m at t = 0.89 s,
+    the K-vertex 0.54 m; directly: 0.598 m, as before); not understood yet."""
     return ufl.dot(traction(sd), ufl.grad(u_face) * c.e) * weight(x, c)(sd)
 
 
@@ -151,11 +154,12 @@ class SIFEvaluator:
         dx, ds, dS = cut_measures(es)
         n = ufl.FacetNormal(es.cmesh)
         S = self.side
-        if es.with_pressure:
-            loaded = [(fields.pressure(es, w), es.hf_tags)] if es.hf_tags else []
-        else:
-            loaded = [(fem.Constant(es.cmesh, float(p)), (kinds.face_tag(k),)) for k, p in (pressures or {}).items()]
-        loaded = [(lambda sd, p=p: -p(sd) * n(sd), tags, face_term) for p, tags in loaded]
+        if es.with_pressure:  # the fluid pressure field, directly (``face_term_direct``)
+            loaded = [(fields.pressure(es, w), es.hf_tags, face_term_direct)] if es.hf_tags else []
+        else:  # the constant pressure of each crack, by parts
+            loaded = [(fem.Constant(es.cmesh, float(p)), (kinds.face_tag(k),), face_term)
+                      for k, p in (pressures or {}).items()]
+        loaded = [(lambda sd, p=p: -p(sd) * n(sd), tags, term) for p, tags, term in loaded]
         loaded += [(t, tags, face_term_direct) for t, tags in tractions]
         I_cut = J_cut = 0
         for traction, tags, term in loaded:  # the face term: t = −p ν, contact, on the loaded faces inside the disk
