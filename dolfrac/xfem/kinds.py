@@ -42,8 +42,8 @@ def face_tag(k: int) -> int:
 
 
 # tip enrichment radius in tip elements (``TipBranch.radius``): on the Sneddon crack at
-# h = a/15 (verification.sif_study) the path-independence spread of K_I is 0.18 % with 2,
-# 0.16 % with 4 and 0.02 % with 8, the K_I error −0.27, −0.25 and −0.20 %
+# h = a/15 (``verification.sif_study``, uniform) the path-independence spread of K_I is
+# 0.19 % with 2, 0.17 % with 4 and 0.03 % with 8, the K_I error −0.27, −0.25 and −0.20 %
 TIP_RADIUS_FACTOR = 8.0
 
 
