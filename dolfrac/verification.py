@@ -476,8 +476,7 @@ SIDE_NAMES = {LEFT: "left", RIGHT: "right", BOTTOM: "bottom", TOP: "top"}
 @dataclass(frozen=True)
 class SIFProblem:
     """A static crack problem solved by the XFEM and by ``dolfrac.conforming`` (the
-    reference: P2 on a slit mesh graded to a/500 at the tips, within ~1e-5 of its own
-    refinement). ``bounds`` (m); ``cracks``: polylines (m); ``tractions``: boundary id →
+    reference: P2 on a slit mesh graded to a/500 at the tips; ``sif_reference``). ``bounds`` (m); ``cracks``: polylines (m); ``tractions``: boundary id →
     (tx, ty) (Pa); ``pressures``: crack index → face pressure (Pa); ``rollers``:
     (boundary id, component); ``points``: ((x, y), components) held at 0; ``voids``:
     ((cx, cy), radius) level-set cavities (a hole of the conforming mesh); ``a``: the
@@ -508,7 +507,7 @@ def _inclined_points(a: float, beta_deg: float) -> tuple:
 
 
 SIF_PROBLEMS: dict[str, SIFProblem] = {
-    # the verification problems above, exactly
+    # the verification problems above (their geometry, loads and supports)
     "griffith": SIFProblem((-5.0, -15.0, 5.0, 15.0), (((-1.0, 0.0), (1.0, 0.0)),), 1.0,
                            tractions=((TOP, (0.0, 1e6)),), rollers=((BOTTOM, 1),), points=(((0.0, -15.0), (0,)),),
                            closed_form=(analytic.griffith_tada(1e6, 1.0, 10.0), 0.0)),
@@ -539,7 +538,8 @@ SIF_PROBLEMS: dict[str, SIFProblem] = {
 def sif_reference(name: str) -> dict:
     """Conforming-mesh SIFs of ``SIF_PROBLEMS[name]``: {(crack, end): (K_I, K_II)} (end 0
     or −1) on the mesh graded to a/500 at the tips, refined once (each triangle in four),
-    with ``change``, the largest |ΔK|/K between the two meshes (its accuracy)."""
+    with ``change``, the largest |ΔK|/K_I between the two meshes (its accuracy: 2e-5 to
+    1.5e-4, 4.7e-4 for ``edge``)."""
     from dolfrac import conforming as cf
 
     pb = SIF_PROBLEMS[name]

@@ -246,8 +246,9 @@ class ElasticModel:
 
         The domain has a fixed size in metres once h < a_tip/8: with R ∝ h (before,
         10h) the disk held the same elements on every mesh and the error of K did not
-        fall under refinement; with R = a_tip it falls as h^1.5–h^2 (README, "SIF
-        convergence")."""
+        fall under refinement; with R = a_tip the worst K_I error falls 2–3.2× from
+        h = a/15 to a/30 and 1.3–4.8× from a/30 to a/60 on the problems of
+        ``verification.SIF_PROBLEMS`` (README, "SIF convergence")."""
         R0 = self.sif_radius if self.sif_radius is not None else max(TipBranch.crack_scale(geo, tip),
                                                                       SIF_MIN_CELLS * h)
         straight = geo.cracks[tip.crack].straight_length(tip.end)
