@@ -3,6 +3,7 @@
 import importlib.util
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import dolfrac  # noqa: F401
@@ -19,10 +20,15 @@ def _load(name):
 
 def test_constitutive_law_demo(tmp_path):
     """A user-written UFL law (E_y = E/2) runs through the same machinery and opens the
-    crack more; Hooke's law gives 2πσa²/E' up to the finite width (+0.9 %)."""
+    crack more; Hooke's law gives 2πσa²/E' times the finite-width factor
+    2∫₀¹ sec(πs a/W) s ds = 1.0254 (Feddersen's K_I² integrated over the crack length,
+    W = 10 m, a = 1 m): measured +1.73 % over the infinite plate (+0.9 % with the tip
+    enrichment of 2 tip elements, the default before issue 12)."""
     r = _load("constitutive_law").main(["--out", str(tmp_path)])
     hooke = r["hooke"]
-    assert hooke["opening_volume_m2"] == pytest.approx(hooke["infinite_plate_reference_m2"], rel=0.015)
+    s = np.linspace(0.0, 1.0, 2001)
+    finite_width = 2 * np.trapezoid(s / np.cos(np.pi * s / 10.0), s)
+    assert hooke["opening_volume_m2"] == pytest.approx(finite_width * hooke["infinite_plate_reference_m2"], rel=0.015)
     assert hooke["opening_volume_m2"] > hooke["infinite_plate_reference_m2"]  # finite width opens more
     assert 1.3 < r["ratio layered/hooke"] < 2.0
     assert (tmp_path / "summary.json").exists()
