@@ -787,15 +787,22 @@ class Crack(_Section):
 class Numerics(_Section):
     """``[numerics]``: the discretisation parameters, each with the default the
     verification was measured with. ``quadrature_degree``: of the sub-cell integrals of
-    enriched cells; ``tip_radius_factor``: the tip-enrichment radius in tip elements
-    (``kinds.TipBranch``); ``tip_levels``, ``tip_grading``: the graded sub-cell fan
+    enriched cells; ``sif_radius`` (m): the largest interaction-integral domain radius
+    before the caps by the neighbouring features (0.9× the clearance to a cavity,
+    another crack, the boundary or a hole, and the straight part behind the tip);
+    default: the crack scale a_tip of each tip (the half-length of a crack with two
+    tips, the length of one with one), so that the domain keeps its size in metres as
+    the mesh is refined (``ElasticModel.sif_domain_radius``); ``tip_radius_factor``: the
+    tip enrichment radius in tip elements, at most half the crack scale
+    (``kinds.TipBranch.radius``; default ``kinds.TIP_RADIUS_FACTOR``, 8); ``tip_levels``, ``tip_grading``: the graded sub-cell fan
     around a tip (``cut.CutOptions``); ``cavity_levels``: bisections of a cavity-cut
     cell before its boundary chords; ``residual_aperture`` (m): the hydraulic aperture
     of closed walls in the flow law; ``stabilization``: β of the pressure stabilisation
     β h³/E′ (``lubrication.fluid_terms``)."""
 
     quadrature_degree: Annotated[StrictInt, Field(ge=2, le=16)] = 8
-    tip_radius_factor: Annotated[Num, Field(ge=0, le=10)] = 2.0
+    sif_radius: Positive | None = None
+    tip_radius_factor: Annotated[Num, Field(ge=0, le=50)] | None = None
     tip_levels: Annotated[StrictInt, Field(ge=0, le=6)] = 2
     tip_grading: Annotated[Num, Field(gt=0, lt=1)] = 0.3
     cavity_levels: Annotated[StrictInt, Field(ge=0, le=6)] = 2

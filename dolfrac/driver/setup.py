@@ -18,7 +18,7 @@ from dolfrac.models.elastic import Constraint, ElasticModel
 from dolfrac.probes import Probe
 from dolfrac.propagation import advance as adv
 from dolfrac.xfem.cut import CutOptions
-from dolfrac.xfem.geometry import Cavity, Crack, close_t_ends
+from dolfrac.xfem.geometry import GEOM_TOL, Cavity, Crack, close_t_ends
 
 BOUNDARY_NAMES = ("left", "right", "bottom", "top")
 HF_PENALTY_FACTOR = 100.0  # default normal penalty of closed HF faces: k_N = 100 E'/h_min (Pa/m)
@@ -70,6 +70,41 @@ def _inside(p, bounds, holes, tol=1e-12) -> bool:
     return all(np.hypot(p[0] - c[0], p[1] - c[1]) > r + tol for c, r in holes)
 
 
+def classify_ends(points: np.ndarray, bounds, holes, cavities: list[Cavity]) -> list[tuple[str, int | None]]:
+    """What each end (first, last) of a crack polyline ``points`` (m) is: ("active",
+    None), a tip in the rock; ("none", None), a mouth on or outside the outer boundary
+    or on or inside a meshed hole; ("penetrated", j), a mouth on the wall of, or inside,
+    the level-set cavity j: the crack runs into the cavity (penetration enrichment,
+    Eq. (9)), no tip there. "On the wall": |χ_j| within 1e-9 of the cavity's smaller
+    semi-axis (``Cavity.levelset``)."""
+    out = []
+    for p in (points[0], points[-1]):
+        if not _inside(p, bounds, holes):
+            out.append(("none", None))
+            continue
+        j = next((j for j, c in enumerate(cavities) if c.levelset(p[None])[0] <= GEOM_TOL * min(c.A, c.B)), None)
+        out.append(("active", None) if j is None else ("penetrated", j))
+    return out
+
+
+def crack_geometry(polylines, kinds, bounds, holes, cavities: list[Cavity]) -> xfem.Geometry:
+    """The cracks (``polylines`` (m), their ``kinds`` "HF"/"NF") with the state of their
+    ends (``classify_ends``) and the cavities: a crack end on or inside a cavity is a
+    penetrated mouth (``Geometry.penetrated[(k, end)] = j``, end 0 or −1), never a tip;
+    the tips of natural fractures are "natural" (SIFs, but no growth); an end on another
+    crack's interior is a T-junction (state "junction", ``geometry.close_t_ends``)."""
+    cracks, penetrated = [], {}
+    for k, (pts, kind) in enumerate(zip(polylines, kinds)):
+        pts = np.asarray(pts, float)
+        ends = classify_ends(pts, bounds, holes, cavities)
+        crack = Crack(pts, tip_start=ends[0][0] == "active", tip_end=ends[1][0] == "active", kind=kind)
+        crack.state = ["natural" if (state == "active" and kind == "NF") else state for state, _ in ends]
+        penetrated |= {(k, end): j for end, (state, j) in zip((0, -1), ends) if state == "penetrated"}
+        cracks.append(crack)
+    close_t_ends(cracks)  # an end on another crack is a T-junction, not a tip
+    return xfem.Geometry(cracks, list(cavities), penetrated)
+
+
 def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None, md=None) -> Setup:
     """Mesh, material, loads, constraints, cracks and cavities of a validated case;
     ``md``: a mesh built in code (``meshing.MeshData``) instead of the case's generator."""
@@ -95,25 +130,18 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None, md=None) -> Set
                        point=tuple(b.point) if b.point else None) for b in case.bc]
     nm = case.numerics
     model = ElasticModel(md, mat, loads, cons, petsc_options=dict(case.solver.petsc_options),
-                         prefix=case.solver.prefix, quadrature_degree=nm.quadrature_degree,
-                         tip_radius_factor=nm.tip_radius_factor,
-                         cut_options=CutOptions(nm.tip_levels, nm.tip_grading, nm.cavity_levels))
-    cracks = []
-    for c in case.crack:
-        pts = np.asarray(c.points, float)
-        cracks.append(Crack(pts, tip_start=_inside(pts[0], md.bounds, md.holes),
-                            tip_end=_inside(pts[-1], md.bounds, md.holes), kind=c.kind))
-        for e, flag in ((0, cracks[-1].tip_start), (1, cracks[-1].tip_end)):
-            # natural fractures do not grow (their tips have SIFs, but no propagation)
-            cracks[-1].state[e] = ("natural" if c.kind == "NF" else "active") if flag else "none"
-    close_t_ends(cracks)
+                         prefix=case.solver.prefix, quadrature_degree=nm.quadrature_degree, sif_radius=nm.sif_radius,
+                         cut_options=CutOptions(nm.tip_levels, nm.tip_grading, nm.cavity_levels),
+                         **({} if nm.tip_radius_factor is None else {"tip_radius_factor": nm.tip_radius_factor}))
     cavities = [Cavity(np.asarray(c.center, float), *c.axes, np.radians(c.angle_deg)) for c in case.cavity]
+    geo = crack_geometry([c.points for c in case.crack], [c.kind for c in case.crack], md.bounds, md.holes,
+                         cavities)
     nf = nf_contact(case)
     obstacles = adv.Obstacles(md.bounds, list(md.holes), cavities,
-                              natural={k: cracks[k].points.copy() for k in nf})
+                              natural={k: geo.cracks[k].points.copy() for k in nf})
     p = case.propagation
     model.contact = ContactLaws(nf, hf_contact(case, model))
-    return Setup(model, xfem.Geometry(cracks, cavities), obstacles,
+    return Setup(model, geo, obstacles,
                  p.increment if p else 0.0, p.max_steps if (p and case.kind != "static") else 0,
                  Probe.from_case(case), tensile_strength=case.material.T0)
 
