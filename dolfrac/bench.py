@@ -717,6 +717,10 @@ def run_scaling(sizes=(10_000, 50_000, 200_000), ranks=(1, 2), cases=SCALING_CAS
                     raise RuntimeError(f"bench --scaling: {kind} at {n} cells on {r} ranks failed "
                                        f"(exit {proc.returncode}):\n{proc.stderr[-3000:]}")
                 rows.append(json.loads(lines[-1]) | {"target_cells": n})
+                say(f"  {rows[-1]['cells']} cells: {rows[-1]['step_s']:.2f} s per step, peak {rows[-1]['peak_MB']:.0f} MB")
+                if json_path is not None:  # what was measured so far survives an interrupted run
+                    Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+                    Path(json_path).write_text(json.dumps({"rows": rows, "complete": False}, indent=2) + "\n")
     for row in rows:
         base = next(x for x in rows if x["case"] == row["case"] and x["target_cells"] == row["target_cells"]
                     and x["ranks"] == min(ranks))
@@ -727,7 +731,7 @@ def run_scaling(sizes=(10_000, 50_000, 200_000), ranks=(1, 2), cases=SCALING_CAS
             pts = sorted((x["cells"], x["step_s"]) for x in rows if x["case"] == kind and x["ranks"] == r)
             if len(pts) > 1:
                 growth[f"{kind}, {r} rank(s)"] = math.log(pts[-1][1] / pts[0][1]) / math.log(pts[-1][0] / pts[0][0])
-    doc = {"rows": rows, "time_per_step_exponent": growth,
+    doc = {"rows": rows, "complete": True, "time_per_step_exponent": growth,
            "note": "step_s: griffith, one static solve after meshing and model set-up; two_stage, the mean "
                    "wall time of the steps after the first"}
     if not quiet:

@@ -297,6 +297,14 @@ def _parse_sizes(text: str, option: str = "--sizes") -> list[int]:
     return sizes
 
 
+def _parse_cases(text: str, known: tuple[str, ...]) -> tuple[str, ...]:
+    cases = tuple(c for c in text.replace(" ", "").split(",") if c)
+    bad = [c for c in cases if c not in known]
+    if not cases or bad:
+        _fail(f"--cases: expected comma-separated names from {', '.join(known)}, got {text!r}", 2)
+    return cases
+
+
 @app.command()
 def bench(
     sizes: Annotated[str, typer.Option(
@@ -314,6 +322,8 @@ def bench(
                           "peak memory, speed-up.")] = False,
     ranks: Annotated[str, typer.Option("--ranks", help="Comma-separated MPI rank counts for --scaling.")] = "1,2",
     steps: Annotated[int, typer.Option("--steps", min=1, help="Two-stage steps per --scaling run.")] = 3,
+    cases: Annotated[str, typer.Option("--cases", help="Comma-separated --scaling cases (griffith, two_stage).")]
+    = "griffith,two_stage",
     json_path: Annotated[Optional[Path], typer.Option(
         "--json", metavar="FILE", help="Write the timings to FILE as JSON.")] = None,
 ):
@@ -323,7 +333,8 @@ def bench(
         if scaling:
             given = sizes != "5000,20000,80000"
             bench_mod.run_scaling(sizes=_parse_sizes(sizes) if given else (10_000, 50_000, 200_000),
-                                  ranks=_parse_sizes(ranks, "--ranks"), steps=steps, json_path=json_path)
+                                  ranks=_parse_sizes(ranks, "--ranks"), steps=steps, json_path=json_path,
+                                  cases=_parse_cases(cases, bench_mod.SCALING_CASES))
             return
         extra = {"voids": True} if voids else {}
         bench_mod.run(sizes=_parse_sizes(sizes), propagation=propagation, hydraulic=hydraulic, json_path=json_path,

@@ -322,3 +322,10 @@ def test_hostile_case_files_in_a_subprocess(tmp_path, make, expected):
                           capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert proc.returncode == 2 and expected in proc.stderr and "Traceback" not in proc.stderr
     assert not out_dir.exists()
+
+
+def test_bench_scaling_refuses_unknown_cases_and_ranks():
+    result = runner.invoke(app, ["bench", "--scaling", "--cases", "griffith,nope"])
+    assert result.exit_code == 2 and "--cases" in result.output and "two_stage" in result.output
+    result = runner.invoke(app, ["bench", "--scaling", "--ranks", "0"])
+    assert result.exit_code == 2 and "--ranks" in result.output

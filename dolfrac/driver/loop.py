@@ -265,7 +265,9 @@ def previous_rows(out_dir: Path, step: int) -> tuple[list[dict], list[dict], lis
 def failure(exc: SolveError, recorder: Recorder, out_dir) -> str:
     """The stop reason of a failed step, with where and what is kept."""
     last = recorder.last
-    where = f"step {last.step + 1}" if last is not None else "step 0"
+    # the step after the last solved one (of this run, or of the run restarted from)
+    done = [last.step] if last is not None else [int(r["step"]) for r in recorder.tip_rows[-1:]]
+    where = f"step {done[0] + 1}" if done else "step 0"
     when = recorder.strategy.position()
     return (f"failed: {where}{f' ({when})' if when else ''}: {exc}; residual norms {exc.history[-5:]}; results of "
             f"the completed steps are in {out_dir} (tips.csv, pressure.csv, summary.json, steps/state_XXXX.json)")
