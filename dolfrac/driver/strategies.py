@@ -147,21 +147,6 @@ class LoadControlled:
         interpenetrate, it has no physical growth direction here)."""
         return np.where(adv.critical_tips(s.ratios, s.can_grow & _open(s.sifs)), self.increment, 0.0)
 
-    def _start_stages(self, geo) -> None:
-        """The fracture of a stage still to come waits dry; it is pumped from its start."""
-        for st in self.stages:
-            if self.fs.t < st.t_start * (1 - 1e-12):
-                if st.crack in self.hm.hf:
-                    self.hm.wait(geo, self.fs, st.crack)
-            elif st.crack in self.hm.waiting:
-                self.hm.pump(geo, self.fs, st.crack)
-                self._drop_previous()  # a new fluid network: its first solve starts closed
-
-    def _drop_previous(self) -> None:
-        if self.previous is not None:
-            self.previous[1].destroy()
-        self.previous = None
-
     def accept(self, s: Solved) -> None:
         pass
 
