@@ -802,7 +802,7 @@ class Numerics(_Section):
 
     quadrature_degree: Annotated[StrictInt, Field(ge=2, le=16)] = 8
     sif_radius: Positive | None = None
-    tip_radius_factor: Annotated[Num, Field(ge=0, le=50)] | None = None
+    tip_radius_factor: Annotated[Num, Field(ge=1, le=50)] | None = None
     tip_levels: Annotated[StrictInt, Field(ge=0, le=6)] = 2
     tip_grading: Annotated[Num, Field(gt=0, lt=1)] = 0.3
     cavity_levels: Annotated[StrictInt, Field(ge=0, le=6)] = 2
