@@ -106,9 +106,18 @@ demo: venv
 	$(PY) $(DEMO) --out $(DEMO_OUT)
 
 # pytest's own exit codes are kept: 5 ("no tests collected") fails the target like any
-# other non-zero code, so CI cannot pass without running tests.
+# other non-zero code, so CI cannot pass without running tests. The default suite runs in
+# two pytest processes (test files a-m, then the rest): one process for all of it was
+# ended part-way (twice, at ~365 of 426 tests, with no message) on this machine.
+TESTS_FIRST := $(sort $(wildcard tests/test_[a-m]*.py))
+TESTS_REST := $(filter-out $(TESTS_FIRST),$(sort $(wildcard tests/test_*.py)))
 test: venv
+ifeq ($(strip $(PYTEST_ARGS)),)
+	$(PY) -m pytest -q --timeout=$(PYTEST_TIMEOUT) $(TESTS_FIRST)
+	$(PY) -m pytest -q --timeout=$(PYTEST_TIMEOUT) $(TESTS_REST)
+else
 	$(PY) -m pytest -q --timeout=$(PYTEST_TIMEOUT) $(PYTEST_ARGS)
+endif
 
 bench: venv
 	@mkdir -p results
