@@ -4,7 +4,7 @@ Pure NumPy, vectorised (arguments broadcast), SI units: Pa, m, s, Pa·s, m²/s p
 thickness, angles in radians. Plane strain unless said, E' = E/(1 − ν²). Sign conventions are
 stated per function: the solid-mechanics convention (tension positive) for stress fields that
 are compared with computed ones, compression positive for in-situ stress magnitudes σH, σh as
-in the paper and ``docs/verification.md``. Equation numbers refer to ``reference/paper.md``.
+in the paper and ``docs/verification.md``. Equation numbers are the paper's (``docs/model.md``).
 """
 
 import numpy as np

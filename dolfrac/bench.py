@@ -32,7 +32,7 @@ PtAP ≤ 1.5 × plain solve (``overhead_ratio``, ``target_met``). Non-zeros of t
 matrix A = [background | cut] and of K = Pᵀ A P are reported as ``nnz``; ``nnz_ratio``
 = nnz(A)/nnz(K). ``nnz_ratio_cut`` compares the cut-mesh block of A with the part of K
 it maps to (the rows and columns of K that P couples to the cut mesh): the layout
-measure of design.md §6–7 (34× for the all-fields layout, 1.2–1.5× for the split one).
+measure of ``docs/architecture.md`` (34× for the all-fields layout, 1.2–1.5× for the split one).
 """
 
 from __future__ import annotations

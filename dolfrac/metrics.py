@@ -117,8 +117,9 @@ def pressure_drop(rows: list[dict], tips: list[dict], cavities: list[Cavity], na
     if not rows or not cavities or f"p_{name}" not in rows[0]:
         return None
     cx = cavities[0].center[0]
-    past = sorted({int(r["step"]) for r in tips if r.get("advance") and r["advance"] > 0 and r["x"] >= cx})
+    # rows carried over by a restart are the CSV's text
+    past = sorted({int(float(r["step"])) for r in tips if float(r.get("advance") or 0.0) > 0 and float(r["x"]) >= cx})
     if not past:
         return None
-    p = {int(r["step"]): float(r[f"p_{name}"]) for r in rows}
+    p = {int(float(r["step"])): float(r[f"p_{name}"]) for r in rows}
     return p[past[0]] - p[max(p)]

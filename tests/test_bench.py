@@ -53,7 +53,7 @@ def test_stacked_matrix_is_not_the_naive_all_fields_layout(doc):
     nnz = row["nnz"]
     assert nnz["K"] > 0 and nnz["A"] > 0
     assert row["nnz_ratio"] == pytest.approx(nnz["A"] / nnz["K"])
-    assert row["nnz_ratio"] < 5  # design.md §6: 34× with every field on every M_int vertex
+    assert row["nnz_ratio"] < 5  # 34× with every field on every M_int vertex (docs/architecture.md)
 
 
 def test_the_solve_is_the_problem_and_the_answer_is_griffith(doc):

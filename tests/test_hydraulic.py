@@ -207,16 +207,18 @@ def test_is_affine_tells_a_nonlinear_law():
     assert not slv.is_affine(ufl.inner(ufl.inner(eps, eps) * eps, ufl.grad(v)) * ufl.dx, u)
 
 
-@pytest.mark.parametrize("control", ["toughness", "mass-balance"])
-def test_restart_reproduces_a_hydraulic_run_exactly(tmp_path, control):
+@pytest.mark.parametrize("control,C_L", [("toughness", 0.0), ("mass-balance", 0.0), ("toughness", 1e-4)])
+def test_restart_reproduces_a_hydraulic_run_exactly(tmp_path, control, C_L):
     """A fluid-driven run restarted from a saved step (fluid state, previous solution,
-    Δt and counters in steps/state_XXXX.json + .npz) writes the rows of the
-    uninterrupted run, to the last digit."""
+    Δt and counters, with leak-off the exposure times t0(s) of the faces, in
+    steps/state_XXXX.json + .npz) writes the rows of the uninterrupted run, to the last
+    digit."""
     import shutil
 
     case = _kgd_case(f"kgd_restart_{control.replace('-', '_')}")
     case = case.model_copy(update={"propagation": case.propagation.model_copy(update={"control": control,
-                                                                                      "max_steps": 3})})
+                                                                                      "max_steps": 3}),
+                                   "fluid": case.fluid.model_copy(update={"C_L": C_L})})
     out, again = tmp_path / "run", tmp_path / "again"
     s = driver.run_case(case, out, progress=False)
     shutil.copytree(out, again)
@@ -225,3 +227,6 @@ def test_restart_reproduces_a_hydraulic_run_exactly(tmp_path, control):
     assert s2["stop_reason"] == s["stop_reason"] and s2["tips"] == s["tips"]
     for name in ("tips.csv", "pressure.csv"):
         assert (again / name).read_text() == (out / name).read_text(), name
+    if C_L > 0:
+        last = io.read_table(out / "pressure.csv")[-1]
+        assert last["leaked"] > 1e-3 * last["injected"]  # the restart carried a leak-off history that matters

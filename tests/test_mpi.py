@@ -1,4 +1,4 @@
-"""Results must not depend on the number of ranks (design.md §5): the CLI under
+"""Results must not depend on the number of ranks (docs/architecture.md, "Parallel layout"): the CLI under
 ``mpiexec -n 2`` gives the values of the serial in-process run to 1e-8 relative.
 
 The serial rows come from the session cache (conftest.verification_rows), so running

@@ -56,6 +56,7 @@ def test_stage_1_grows_then_stage_2(stages):
     assert any(r["advance"] > 0 for r in before if r["crack"] == 0)
     assert all(r["advance"] == 0 for r in before if r["crack"] == 1)  # idle: closed by stage 1
     assert any(r["advance"] > 0 for r in after if r["crack"] == 1)
+    assert all(r["advance"] == 0 for r in after if r["crack"] == 0)  # shut in: it keeps its fluid, grows no more
     # the step that reaches the switch ends on it (a step never crosses a breakpoint)
     assert any(r["t"] == pytest.approx(T_SWITCH, rel=1e-12) for r in rows)
 

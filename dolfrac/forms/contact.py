@@ -63,21 +63,30 @@ def tangent(n_plus):
     return ufl.as_vector([n_plus[1], -n_plus[0]])
 
 
-def penalty(gap, kN):
-    """σ_N = k_N·max(gap, 0) (Pa) for the closure gap = w_0 − g_N (m) past the touching gap w_0."""
-    return kN * ufl.max_value(gap, 0.0)
+def positive_part(x, eps):
+    """Smooth max(x, 0): (x + √(x² + ε²))/2, within ε/2 of it (Newton needs no kink)."""
+    return 0.5 * (x + ufl.sqrt(x**2 + eps**2))
 
 
-def contact_law(jump_u, n_plus, kN, kT, strength: Callable, offset=0.0, normal: Callable = penalty):
+def penalty(gap, kN, smooth=None):
+    """σ_N = k_N·max(gap, 0) (Pa) for the closure gap = w_0 − g_N (m) past the touching
+    gap w_0; with ``smooth`` (m, a ``fem.Constant``) the ramp rounded over that width,
+    k_N·``positive_part``(gap, ε) (σ_N = k_N ε/2 at gap 0)."""
+    return kN * (ufl.max_value(gap, 0.0) if smooth is None else positive_part(gap, smooth))
+
+
+def contact_law(jump_u, n_plus, kN, kT, strength: Callable, offset=0.0, normal: Callable = penalty, smooth=None):
     """(σ_N, τ) (Pa) of the penalty contact and Coulomb friction of the module
     docstring for the jump [[u]] across a facet with normal n('+'): compression σ_N ≥ 0
-    (``normal(w_0 − g_N, k_N)``, w_0 = ``offset``, m) and the tangential traction τ
-    along m, zero where the faces are apart."""
-    sigma_n = normal(offset - opening(jump_u, n_plus), kN)
+    (``normal(w_0 − g_N, k_N)``, w_0 = ``offset``, m; ``normal(gap, k_N, smooth)`` with
+    a smoothing width) and the tangential traction τ along m, zero where the faces are
+    apart (gap ≤ 0: so a rounded ramp leaves open faces free of friction and cohesion)."""
+    gap = offset - opening(jump_u, n_plus)
+    sigma_n = normal(gap, kN) if smooth is None else normal(gap, kN, smooth)
     trial = kT * slip(jump_u, n_plus)
     tau_c = strength(sigma_n)
     stuck_or_slipping = ufl.conditional(ufl.le(abs(trial), tau_c), trial, tau_c * ufl.sign(trial))
-    return sigma_n, ufl.conditional(ufl.gt(sigma_n, 0.0), stuck_or_slipping, 0.0)
+    return sigma_n, ufl.conditional(ufl.gt(gap, 0.0), stuck_or_slipping, 0.0)
 
 
 def face_traction(sigma_n, tau, n_plus):
@@ -141,20 +150,20 @@ class FaceContact:
             raise ValueError("FaceContact: an offset for a crack without contact parameters")
         self.normal = normal
 
-    def _law(self, es, w, k):
+    def _law(self, es, w, k, smooth=None):
         p = self.params[k]
         kn, kt, tan_phi, cf = (fem.Constant(es.cmesh, float(v)) for v in (p.kN, p.kT, np.tan(p.phi_f), p.c_f))
         n = ufl.FacetNormal(es.cmesh)("+")
         if k not in self.offsets:
-            return contact_law(fields.jump(es, w), n, kn, kt, coulomb(tan_phi, cf)), n
+            return contact_law(fields.jump(es, w), n, kn, kt, coulomb(tan_phi, cf), smooth=smooth), n
         w0 = self.offsets[k].field(es, k)("+")
-        return contact_law(fields.jump(es, w), n, kn, kt, coulomb(tan_phi, cf), w0, self.normal), n
+        return contact_law(fields.jump(es, w), n, kn, kt, coulomb(tan_phi, cf), w0, self.normal, smooth), n
 
-    def _tractions_plus(self, es, w) -> list[tuple]:
+    def _tractions_plus(self, es, w, smooth=None) -> list[tuple]:
         """[(t⁺, (tag,))]: the contact traction on the '+' faces of each crack (UFL, Pa)."""
         out = []
         for k in self.params:
-            (sigma_n, tau), n = self._law(es, w, k)
+            (sigma_n, tau), n = self._law(es, w, k, smooth)
             out.append((face_traction(sigma_n, tau, n), (kinds.face_tag(k),)))
         return out
 
@@ -163,10 +172,11 @@ class FaceContact:
         Pa; t⁺ on '+', −t⁺ on '−') and its face tag, for the interaction integral."""
         return [(lambda sd, t=t: t if sd == "+" else -t, tags) for t, tags in self._tractions_plus(es, w)]
 
-    def __call__(self, es, w, z, dS):
-        """The residual −∫ t⁺·[[δu]] dΓ over the faces of every crack (test z)."""
+    def __call__(self, es, w, z, dS, smooth=None):
+        """The residual −∫ t⁺·[[δu]] dΓ over the faces of every crack (test z); ``smooth``:
+        the smoothing width of the normal ramp (``penalty``; m, a Constant), if any."""
         jz = fields.jump(es, z)
-        terms = [-ufl.dot(t, jz) * dS(tags) for t, tags in self._tractions_plus(es, w)]
+        terms = [-ufl.dot(t, jz) * dS(tags) for t, tags in self._tractions_plus(es, w, smooth)]
         return sum(terms[1:], terms[0])
 
 

@@ -24,7 +24,7 @@ from collections.abc import Callable
 
 import ufl
 
-from dolfrac.forms.contact import contact_law, slip
+from dolfrac.forms.contact import contact_law, penalty as normal_penalty, positive_part, slip
 from dolfrac.forms.elasticity import opening
 from dolfrac.xfem import fields
 
@@ -32,11 +32,6 @@ from dolfrac.xfem import fields
 def cubic_law(w, mu):
     """Poiseuille conductivity k(w) = w³/(12μ) (m³/(Pa·s)) of Eq. (3) (w ≥ 0 here)."""
     return w**3 / (12.0 * mu)
-
-
-def positive_part(x, eps):
-    """Smooth max(x, 0): (x + √(x² + ε²))/2, exact to O(ε) (Newton needs no kink)."""
-    return 0.5 * (x + ufl.sqrt(x**2 + eps**2))
 
 
 def tangential_derivative(f, n_plus):
@@ -56,7 +51,7 @@ def hydraulic_aperture(w, w_res, w_eps):
 
 
 def fluid_terms(es, w, z, dS, dt, mu, penalty, law: Callable = cubic_law, w_res=0.0, w_eps=1e-12,
-                stab=0.0, friction: tuple | None = None):
+                stab=0.0, friction: tuple | None = None, smooth=None):
     """Residual terms of the coupled problem on the HF faces: the lubrication of
     Eq. (6) (test: pressure component of z) and the face load of Eq. (5) (test: the
     displacement of z): −∫ (p + k_N max(−w, 0)) [[δu]]·n dΓ; with ``friction`` =
@@ -68,14 +63,16 @@ def fluid_terms(es, w, z, dS, dt, mu, penalty, law: Callable = cubic_law, w_res=
     closed the pressure is the multiplier of w = w_n and, unstabilised, oscillates from
     node to node (the fluid nodes are as dense as the aperture dofs). It moves no volume
     overall (the hats sum to 1) and is ~β·h³·12μ/(E′Δt w³) of the physical flux where
-    the crack is open."""
+    the crack is open. ``smooth`` (m, a Constant): the width over which the contact
+    ramp max(−w, 0) is rounded (``contact.penalty``; the Newton homotopy of
+    ``HydraulicModel``)."""
     n = ufl.FacetNormal(es.cmesh)
     p, q = fields.pressure(es, w), fields.pressure(es, z)
     aperture = opening(fields.jump(es, w), n("+"))
     lub = (q("+") * aperture + (dt * law(hydraulic_aperture(aperture, w_res, w_eps), mu) + stab)
            * tangential_derivative(q, n("+")) * tangential_derivative(p, n("+")))
-    load = -(p("+") + penalty * ufl.max_value(-aperture, 0.0)) * opening(fields.jump(es, z), n("+"))
+    load = -(p("+") + normal_penalty(-aperture, penalty, smooth)) * opening(fields.jump(es, z), n("+"))
     if friction is not None:
-        _, tau = contact_law(fields.jump(es, w), n("+"), penalty, *friction)
+        _, tau = contact_law(fields.jump(es, w), n("+"), penalty, *friction, smooth=smooth)
         load = load + tau * slip(fields.jump(es, z), n("+"))
     return (lub + load) * dS(es.hf_tags)

@@ -11,7 +11,8 @@ offset w_p,
 
 and the Coulomb friction of closed HF faces with that σ_N (``contact.contact_law`` with
 ``offset``). To try another pack law (a nonlinear pack stiffness, proppant crushing),
-give ``FaceContact`` another ``normal(gap, k) -> σ_N`` for the propped cracks, or another
+give ``FaceContact`` another ``normal(gap, k, smooth=None) -> σ_N`` (``smooth``: the rounding
+width of the coupled solve, ``contact.penalty``) for the propped cracks, or another
 ``Proppant.width``.
 """
 

@@ -98,6 +98,7 @@ class Coupled:
     dt: fem.Constant
     w_res: fem.Constant
     source: PETSc.Vec
+    smooth: fem.Constant  # width (m) of the rounded contact ramp (``contact.penalty``; ``_solve_globalised``)
 
 
 Samples = tuple[np.ndarray, np.ndarray, np.ndarray]  # (σ_q, w_q·weight_q, weight_q)
@@ -212,6 +213,11 @@ class HydraulicModel:
         if residual_aperture <= 0:
             raise ValueError(f"residual_aperture: must be > 0 (got {residual_aperture})")
         self.residual_aperture = float(residual_aperture)
+        # the contact ramp of every face in the coupled solve is rounded over a width ε
+        # (``contact.penalty``): ε = 10⁻³ w_r in the model (σ_N = k_N ε/2, a few kPa, at
+        # gap 0; ~k_N ε²/4|gap| elsewhere: nothing); a Newton solve that fails is retried
+        # along ε = 10 w_r … 10⁻³ w_r (``_solve_globalised``)
+        self.contact_width = 1e-3 * self.residual_aperture
         if stabilization < 0:
             raise ValueError(f"stabilization: must be >= 0 (got {stabilization})")
         self.stabilization = float(stabilization)
@@ -262,13 +268,14 @@ class HydraulicModel:
         z = ufl.TestFunction(es.W)
         hf = self.hf_contact
         kT, tan_phi, cf = (fem.Constant(cm, float(v)) for v in (hf.kT, np.tan(hf.phi_f), hf.c_f))
+        smooth = fem.Constant(cm, self.contact_width)
         F_fluid = fluid_terms(es, w, z, dS, dt, fem.Constant(cm, self.fluid.mu),
                               fem.Constant(cm, self.penalty), self.law, w_res,
                               stab=fem.Constant(cm, self.stabilization * m.bg.hmin**3 / m.material.E_prime),
-                              friction=(kT, coulomb(tan_phi, cf)))
+                              friction=(kT, coulomb(tan_phi, cf)), smooth=smooth)
         dry = self.dry_contact()
         if dry is not None:
-            F_fluid = F_fluid + dry(es, w, z, dS)
+            F_fluid = F_fluid + dry(es, w, z, dS, smooth)
         # the contact tractions of the interaction integral and the contact outputs: the
         # same law on the HF faces (k_N the penalty), the NF and the propped faces
         contact = FaceContact({**{k: hf for k in self.hf}, **dry.params} if dry else {k: hf for k in self.hf},
@@ -281,7 +288,8 @@ class HydraulicModel:
         pb = slv.EnrichedProblem(es, F_bg, F_cut, u_bg, w, petsc_options_prefix=m.prefix + "hf_", F_faces=F_fluid,
                                  source=source, column_loads=self._wellbore_walls(es),
                                  constraints=slv.Constraints(held), petsc_options={**self.options, **m.petsc_options})
-        return Coupled(pb, State(es, u_bg, w, pb, m.sigma_bg, sigma_cut, contact=contact), dt, w_res, source)
+        return Coupled(pb, State(es, u_bg, w, pb, m.sigma_bg, sigma_cut, contact=contact), dt, w_res, source,
+                       smooth)
 
     def dry_contact(self) -> FaceContact | None:
         """The contact law of the faces without fluid: the natural fractures', with the
@@ -540,7 +548,7 @@ class HydraulicModel:
                 pb.solve()
         finally:
             cp.w_res.value = self.residual_aperture
-        _solve_globalised(pb)
+        _solve_globalised(cp)
 
     def _mass_balance_dt(self, es, cp: Coupled, fs: FluidState, previous) -> float | None:
         """Δt of the mass-balance control: the time to inject what the advanced
@@ -606,7 +614,7 @@ class HydraulicModel:
                         pb.x.waxpy((dt - da) / (db - da), xb - xa, xa)
                     else:
                         near[0][1].copy(pb.x)
-                    _solve_globalised(pb)
+                    _solve_globalised(cp)
             except slv.SolveError:
                 if not near or depth >= 4:
                     raise
@@ -717,16 +725,29 @@ def aperture_at(samples: Samples, sigma, outside: float | None = 0.0):
     return np.interp(sigma, s[order], (wq / weights)[order], left=outside, right=outside)
 
 
-def _solve_globalised(pb: slv.EnrichedProblem) -> None:
+def _solve_globalised(cp: Coupled) -> None:
     """Plain Newton (the paper's); if it fails, once more from the same guess with the
-    l2 line search (a face that flips between open and closed under the contact
-    penalty can make plain Newton cycle)."""
+    l2 line search; if that fails too (faces that flip between open and closed under the
+    contact penalty make Newton cycle between two iterates), a homotopy in the contact
+    ramp from the same guess: Newton at rounding widths 10⁴ ε … ε (``contact_width`` ε;
+    10 w_r makes the ramp smooth on the scale of the cycling), each from the last, ending
+    on the model's own ε: what is solved is always the model's problem."""
+    pb = cp.problem
     x0 = pb.x.copy()
+    final = float(cp.smooth.value)
     try:
-        pb.solve()
-    except slv.SolveError:
-        pb.solve(x0, linesearch="l2")
+        try:
+            pb.solve()
+        except slv.SolveError:
+            try:
+                pb.solve(x0, linesearch="l2")
+            except slv.SolveError:
+                x0.copy(pb.x)
+                for eps in np.geomspace(1e4 * final, final, 5):
+                    cp.smooth.value = eps
+                    pb.solve()
     finally:
+        cp.smooth.value = final
         x0.destroy()
 
 

@@ -1,6 +1,6 @@
 """Level-set-cut quadrature: cut cells, conforming sub-cells and the integration mesh.
 
-Design (and why it departs from ``design.md`` §2). The integration mesh M_cut holds
+Design (``docs/architecture.md``: a cut region, not a copy of the mesh). The integration mesh M_cut holds
 only the *cut region*: the background cells that are cut by a crack or a cavity
 boundary, contain a tip, or lie in the support of an enriched node. Each such cell is
 split into sub-triangles that conform to every discontinuity in it; sub-cells inside a

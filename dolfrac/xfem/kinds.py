@@ -190,7 +190,8 @@ class TipBranch:
     F = (S√r, 0, 0, 0) with S = ±1 the side of the restricted cell.
 
     Nodes: those of the cell containing the tip, plus all nodes within the enrichment
-    radius r_e = min(``tip_radius_factor``·h_tip, ½ a_tip) of it (``radius``; a_tip the
+    radius r_e = min(``tip_radius_factor``·h_tip, ½ a_tip, the straight part behind the tip)
+    of it (``radius``; a_tip the
     crack scale, ``crack_scale``): a disk of r_e/h_tip tip elements, geometrical (fixed
     in metres) where ½ a_tip is the smaller. With the tip cell alone (topological) the
     SIFs converge visibly slower; the cost grows as (r_e/h_tip)² enriched nodes.
@@ -222,10 +223,18 @@ class TipBranch:
 
     @staticmethod
     def radius(ctx: NodeContext, t: int) -> float:
-        """The enrichment radius r_e = min(tip_radius_factor·h_tip, ½ a_tip) (m) of tip t.
-        The branch cut of θ is a ray behind the tip: half the crack scale keeps the disk
-        behind the tip on the crack (beyond the far tip the ray is not a crack)."""
-        return min(ctx.tip_radius_factor * ctx.tip_h[t], 0.5 * TipBranch.crack_scale(ctx.geo, ctx.tips[t]))
+        """The enrichment radius r_e = min(tip_radius_factor·h_tip, ½ a_tip,
+        max(straight, min(2, tip_radius_factor)·h_tip)) (m) of tip t. The branch cut of θ
+        is a ray behind the tip: half the crack scale keeps the disk behind the tip on the
+        crack (beyond the far tip the ray is not a crack). The branch functions are the
+        field of a straight crack: beyond the first kink behind the tip (``straight``, the
+        straight part, ``Crack.straight_length``) they are no longer the asymptote, and on
+        a path that kinks at every step (a fluid-driven tip beside a cavity, 8 tip elements
+        across three kinks of 20-60°) they left Newton cycling at every Δt of a step."""
+        tip, h = ctx.tips[t], ctx.tip_h[t]
+        straight = ctx.geo.cracks[tip.crack].straight_length(tip.end)
+        return min(ctx.tip_radius_factor * h, 0.5 * TipBranch.crack_scale(ctx.geo, tip),
+                   max(straight, min(2.0, ctx.tip_radius_factor) * h))
 
     @staticmethod
     def tip_node_masks(ctx: NodeContext) -> list[np.ndarray]:
