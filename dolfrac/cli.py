@@ -49,6 +49,18 @@ def _rank() -> int:
     return 0
 
 
+def _size() -> int:
+    """The number of MPI ranks this process was launched with (as ``_rank``); 1 when not
+    under MPI."""
+    mpi = sys.modules.get("mpi4py.MPI")
+    if mpi is not None:
+        return mpi.COMM_WORLD.size
+    for var in ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE"):
+        if os.environ.get(var, "").isdigit():
+            return int(os.environ[var])
+    return 1
+
+
 def _say(message, style: str | None = None) -> None:
     """Print to stderr (rank 0 only); ``message`` is plain text, never rich markup."""
     if _rank() == 0:
@@ -202,19 +214,33 @@ def study(
     out: Annotated[Optional[Path], typer.Option(
         "--out", "-o", help="Output folder (default: results/<study name>).")] = None,
     workers: Annotated[Optional[int], typer.Option(
-        "--workers", "-j", min=1, help="Runs at once (default: the study's `workers`, else the cores).")] = None,
+        "--workers", "-j", min=1, help="Runs at once (default: the study's `workers`, else the cores; "
+                                       "not under mpiexec).")] = None,
+    ranks_per_run: Annotated[int, typer.Option(
+        "--ranks-per-run", "-r", min=1, help="Under mpiexec -n N: MPI ranks per run (N/R runs at once; "
+                                             "R must divide N).")] = 1,
 ):
     """Run the cases of a study (a base case and its variations) in parallel processes,
-    resuming interrupted runs; write study.csv and the overlay figures."""
+    or under ``mpiexec -n N`` on N/R groups of R ranks, resuming interrupted runs; write
+    study.csv and the overlay figures."""
     from dolfrac.case import CaseError
-    from dolfrac.study import load_study, run_study
+    from dolfrac.study import groups, load_study, run_study
 
     try:
         st = load_study(study_file)
     except CaseError as exc:
         _fail(exc, 2)
+    comm = None
+    if _size() > 1:  # under mpiexec: rank groups (a process pool would spawn MPI processes from MPI processes)
+        from mpi4py import MPI
+
+        comm = MPI.COMM_WORLD
+    try:
+        groups(comm.size if comm else 1, ranks_per_run)
+    except ValueError as exc:
+        _fail(f"--ranks-per-run: {exc}", 2)
     out_dir = out if out is not None else Path("results") / st.name
-    summaries = run_study(st, out_dir, workers)
+    summaries = run_study(st, out_dir, workers, comm=comm, ranks_per_run=ranks_per_run)
     failed = [r.name for r, s in zip(st.runs, summaries) if s.get("status") != "completed"]
     _say(f"{len(st.runs) - len(failed)} of {len(st.runs)} runs completed; results in {out_dir}")
     if failed:

@@ -22,8 +22,9 @@ A study file (TOML) names a base case and the runs, each the base with overrides
 An override is merged into the base case's tables key by key (a table replaces a table's
 keys, an array of tables such as ``cavity`` is replaced whole). Each run goes to
 ``OUT/<run name>`` (its own summary, tables, figures, restart states) and runs in its own
-process; a study whose runs were interrupted resumes: a run with a finished summary is
-kept, an interrupted one is restarted from its last saved step. The study writes
+process, or, under ``mpiexec -n N``, on a group of R ranks (N/R runs at once); a study
+whose runs were interrupted resumes: a run with a finished summary is kept, an
+interrupted one is restarted from its last saved step (on as many ranks). The study writes
 ``OUT/study.csv`` (one row per run: status, stop reason, steps, time, pressures, path
 metrics) and the figures (``OUT/<figure>_paths.png``, ``OUT/<figure>_pressure.png``).
 """
@@ -34,6 +35,7 @@ import copy
 import json
 import math
 import os
+import sys
 import time
 import tomllib
 from concurrent.futures import ProcessPoolExecutor
@@ -157,40 +159,88 @@ def _status(out: Path) -> tuple[str, Path | None]:
     return ("restart", states[-1]) if states else ("new", None)
 
 
-def _run_one(case: dict, out: str, restart: str | None) -> dict:
-    """One run in a worker process (its own MPI world of one rank)."""
+def _run_one(case: dict, out: str, restart: str | None, comm=None) -> dict:
+    """One run: in a worker process (its own MPI world of one rank), or on ``comm``."""
+    from mpi4py import MPI
+
     from dolfrac import driver
 
     try:
         return driver.run_case(parse_case(case), Path(out), restart=Path(restart) if restart else None,
-                               progress=False)
+                               progress=False, comm=comm or MPI.COMM_WORLD)
     except driver.RunError as exc:
         return {"status": "failed", "stop_reason": str(exc)}
 
 
-def run_study(study: Study, out: Path, workers: int | None = None, progress: bool = True) -> list[dict]:
-    """Run (or resume) every run of ``study`` into ``out``, ``workers`` processes at once;
-    returns the summaries, in the order of the runs."""
+def groups(ranks: int, ranks_per_run: int) -> int:
+    """The number of rank groups of ``ranks_per_run`` ranks in ``ranks`` (ValueError
+    unless it divides them)."""
+    if ranks_per_run < 1 or ranks % ranks_per_run:
+        raise ValueError(f"{ranks_per_run} ranks per run do not divide the {ranks} MPI rank(s): launch with "
+                         f"mpiexec -n N, N a multiple of {ranks_per_run}")
+    return ranks // ranks_per_run
+
+
+def run_study(study: Study, out: Path, workers: int | None = None, progress: bool = True, comm=None,
+              ranks_per_run: int = 1) -> list[dict]:
+    """Run (or resume) every run of ``study`` into ``out``; returns the summaries, in the
+    order of the runs. Without ``comm`` (or with one rank): ``workers`` processes at
+    once. With ``comm`` of N > 1 ranks (under mpiexec): N // ``ranks_per_run`` groups
+    (``comm.Split``), group g running the g-th, (g + groups)-th, ... run to do on its own
+    communicator; rank 0 of ``comm`` collects after a barrier (every rank returns the
+    summaries)."""
+    out = Path(out)
+    mpi = comm is not None and comm.size > 1
+    todo = {}
+    if not mpi or comm.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        for r in study.runs:
+            state, restart = _status(out / r.name)
+            if state != "done":
+                todo[r.name] = (r, restart)
+    if mpi:
+        _run_groups(out, comm.bcast(todo, root=0), comm, ranks_per_run, progress)
+        comm.barrier()
+    else:
+        _run_pool(study, out, todo, workers or study.workers or os.cpu_count() or 1, progress)
+    summaries = None
+    if not mpi or comm.rank == 0:
+        summaries = [json.loads((out / r.name / "summary.json").read_text())
+                     if (out / r.name / "summary.json").exists()
+                     else {"status": "failed", "stop_reason": "no summary written"} for r in study.runs]
+        collect(study, out, summaries)
+    return comm.bcast(summaries, root=0) if mpi else summaries
+
+
+def _run_pool(study: Study, out: Path, todo: dict, workers: int, progress: bool) -> None:
+    """The runs ``todo`` (name → (run, restart state)) in ``workers`` spawned processes."""
     import multiprocessing as mp
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    n = workers or study.workers or os.cpu_count() or 1
-    todo = {}
-    for r in study.runs:
-        state, restart = _status(out / r.name)
-        if state != "done":
-            todo[r.name] = (r, restart)
-    with ProcessPoolExecutor(max_workers=min(n, max(len(todo), 1)), mp_context=mp.get_context("spawn")) as pool:
+    n = min(workers, max(len(todo), 1))
+    with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn")) as pool:
         futures = {name: pool.submit(_run_one, r.case, str(out / name), str(rs) if rs else None)
                    for name, (r, rs) in todo.items()}
         _watch(study, out, futures, progress)
         for f in futures.values():
             f.result()
-    summaries = [json.loads((out / r.name / "summary.json").read_text()) if (out / r.name / "summary.json").exists()
-                 else {"status": "failed", "stop_reason": "no summary written"} for r in study.runs]
-    collect(study, out, summaries)
-    return summaries
+
+
+def _run_groups(out: Path, todo: dict, comm, ranks_per_run: int, progress: bool) -> None:
+    """The runs ``todo`` round-robin over the rank groups of ``comm``; with ``progress``,
+    a line per run started and ended from the group's rank 0 (stderr)."""
+    from dolfrac import driver  # noqa: F401 (PETSc initialises collectively on COMM_WORLD: on every rank, first)
+
+    n = groups(comm.size, ranks_per_run)
+    color = comm.rank // ranks_per_run
+    group = comm.Split(color, comm.rank)
+    first, last = color * ranks_per_run, (color + 1) * ranks_per_run - 1
+    ranks = f"rank {first}" if first == last else f"ranks {first}-{last}"
+    say = (lambda m: print(m, file=sys.stderr, flush=True)) if progress and group.rank == 0 else (lambda m: None)
+    for name, (r, restart) in list(todo.items())[color::n]:
+        say(f"{name}: {'restarted from ' + restart.name if restart else 'started'} on {ranks}")
+        s = _run_one(r.case, str(out / name), str(restart) if restart else None, group)
+        say(f"{name}: {s.get('status')}: {s.get('stop_reason', '')}")
+    group.Free()
 
 
 def _watch(study: Study, out: Path, futures: dict, progress: bool) -> None:

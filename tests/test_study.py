@@ -1,9 +1,12 @@
-"""``dolfrac study``: a base case and overrides run in parallel processes, collected into
-study.csv and overlay figures, with path metrics; an interrupted study resumes."""
+"""``dolfrac study``: a base case and overrides run in parallel processes (or rank groups
+under mpiexec), collected into study.csv and overlay figures, with path metrics; an
+interrupted study resumes."""
 
 from __future__ import annotations
 
 import json
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -100,12 +103,18 @@ def test_bad_study_names_the_run_and_field(tmp_path):
         load_study(_write(tmp_path, STUDY.replace('runs = ["cavity", "no_cavity"]', 'runs = ["nope"]')))
 
 
-def test_study_runs_collects_and_resumes(tmp_path):
-    st = load_study(_write(tmp_path))
-    out = tmp_path / "out"
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    """The tiny study run in processes: (study, out, summaries, rows of study.csv)."""
+    folder = tmp_path_factory.mktemp("serial")
+    st, out = load_study(_write(folder)), folder / "out"
     summaries = run_study(st, out, progress=False)
+    return st, out, summaries, io.read_table(out / "study.csv")
+
+
+def test_study_runs_collects_and_resumes(serial):
+    st, out, summaries, rows = serial
     assert [s["status"] for s in summaries] == ["completed", "completed"]
-    rows = io.read_table(out / "study.csv")
     assert [r["run"] for r in rows] == ["cavity", "no_cavity"]
     # the straight crack under mode I runs along its line without the cavity; the cavity
     # off its line deflects it
@@ -122,3 +131,56 @@ def test_study_runs_collects_and_resumes(tmp_path):
     assert again[0]["status"] == "completed" and again[0]["restart_from"] == 3
     assert (out / "cavity" / "tips.csv").read_text() == tips
     assert (out / "no_cavity" / "summary.json").stat().st_mtime_ns == kept
+
+
+def _mpi():
+    sys.path.insert(0, str(Path(__file__).parent))
+    import test_mpi
+
+    return test_mpi
+
+
+@pytest.mark.mpi
+def test_study_under_mpiexec_runs_rank_groups_and_resumes(serial, tmp_path):
+    """mpiexec -n 2: two groups of one rank, one run each; study.csv as in the process
+    mode; an interrupted run resumes from its last state."""
+    tm = _mpi()
+    tm._require("mpiexec")
+    out = tmp_path / "out"
+    cmd = [str(tm.MPIEXEC), "-n", "2", sys.executable, "-m", "dolfrac.cli", "study", str(_write(tmp_path)),
+           "--out", str(out)]
+    proc = tm._run(cmd)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    assert "cavity: started on rank 0" in proc.stderr and "no_cavity: started on rank 1" in proc.stderr
+    rows = io.read_table(out / "study.csv")
+    assert [r["run"] for r in rows] == ["cavity", "no_cavity"]
+    assert [r["status"] for r in rows] == ["completed", "completed"]
+    for row, ref in zip(rows, serial[3]):
+        assert row.keys() == ref.keys()
+        for k, v in ref.items():
+            assert row[k] == (pytest.approx(v, rel=1e-10, abs=1e-10) if isinstance(v, float) else v), k
+    tips = (out / "cavity" / "tips.csv").read_text()
+    (out / "cavity" / "summary.json").write_text(json.dumps({"status": "running"}))
+    proc = tm._run(cmd)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    assert "cavity: restarted from state_0003.json on rank 0" in proc.stderr and "no_cavity:" not in proc.stderr
+    assert json.loads((out / "cavity" / "summary.json").read_text())["restart_from"] == 3
+    assert (out / "cavity" / "tips.csv").read_text() == tips
+
+
+@pytest.mark.mpi
+def test_study_ranks_per_run_must_divide_the_ranks(tmp_path):
+    from typer.testing import CliRunner
+
+    from dolfrac.cli import app
+
+    result = CliRunner().invoke(app, ["study", str(_write(tmp_path)), "--ranks-per-run", "2"])
+    assert result.exit_code == 2
+    assert "--ranks-per-run: 2 ranks per run do not divide the 1 MPI rank(s)" in result.stderr
+    tm = _mpi()
+    tm._require("mpiexec")
+    proc = tm._run([str(tm.MPIEXEC), "-n", "3", sys.executable, "-m", "dolfrac.cli", "study",
+                    str(_write(tmp_path)), "--ranks-per-run", "2", "--out", str(tmp_path / "out")])
+    assert proc.returncode == 2
+    assert proc.stderr.count("--ranks-per-run: 2 ranks per run do not divide the 3 MPI rank(s)") == 1
+    assert "Traceback" not in proc.stderr and not (tmp_path / "out").exists()

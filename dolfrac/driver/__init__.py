@@ -64,20 +64,22 @@ def run(setup: Setup, strategy, out_dir: Path | None = None, on_step=None) -> tu
     tables and restart states are written there. Returns (stop reason, recorder: the
     rows of every step in ``tip_rows`` and ``step_rows``). ``on_step(solved, recorder)``
     sees every step (a string it returns stops the run with that reason)."""
-    if out_dir is not None and MPI.COMM_WORLD.rank == 0:
+    comm = setup.model.md.mesh.comm
+    if out_dir is not None and comm.rank == 0:
         (Path(out_dir) / "steps").mkdir(parents=True, exist_ok=True)
-    rec = lp.Recorder(Path(out_dir) if out_dir is not None else None, setup, strategy)
+    rec = lp.Recorder(Path(out_dir) if out_dir is not None else None, setup, strategy, comm=comm)
     return lp.loop(setup, strategy, rec, on_step=on_step), rec
 
 
-def run_case(case, out_dir: Path, restart: Path | None = None, progress: bool = True, md=None) -> dict:
-    """Run a validated case; write everything into ``out_dir``; return the summary.
-    A failed step ends the run with ``status = "failed"`` and its ``stop_reason``
-    (what is on disk is kept) and raises ``RunError``. ``md``: a mesh built in code
-    (``meshing.MeshData``, e.g. ``meshing.tensor_mesh``) instead of the case's generator."""
+def run_case(case, out_dir: Path, restart: Path | None = None, progress: bool = True, md=None,
+             comm=MPI.COMM_WORLD) -> dict:
+    """Run a validated case on the ranks of ``comm``; write everything into ``out_dir``;
+    return the summary. A failed step ends the run with ``status = "failed"`` and its
+    ``stop_reason`` (what is on disk is kept) and raises ``RunError``. ``md``: a mesh
+    built in code on ``comm`` (``meshing.MeshData``, e.g. ``meshing.tensor_mesh``)
+    instead of the case's generator."""
     from dolfrac import io as dio
 
-    comm = MPI.COMM_WORLD
     out_dir = Path(out_dir)
     timer = Timer()
     t_start = time.perf_counter()
@@ -85,7 +87,7 @@ def run_case(case, out_dir: Path, restart: Path | None = None, progress: bool = 
     strategy, fields = strategy_for(case, setup)
     if comm.rank == 0:
         (out_dir / "steps").mkdir(parents=True, exist_ok=True)
-        dio.write_json(out_dir / "case.json", case.model_dump(mode="json"))
+        dio.write_json(out_dir / "case.json", case.model_dump(mode="json"), comm)
     comm.barrier()
     if restart:
         from dolfrac.case import CaseError, read_state, validate_state
@@ -124,7 +126,7 @@ def run_case(case, out_dir: Path, restart: Path | None = None, progress: bool = 
         if rec.last is not None and summary["status"] == "completed":
             summary["field_range"] = _field_range(setup, rec, case)
         if comm.rank == 0:
-            dio.write_json(out_dir / "summary.json", summary)
+            dio.write_json(out_dir / "summary.json", summary, comm)
     if failed is not None:
         raise RunError(summary["stop_reason"]) from failed
     _figures(setup, rec, out_dir, case)
@@ -228,6 +230,7 @@ def _figures(setup: Setup, rec: lp.Recorder, out_dir: Path, case) -> None:
 
     if not case.output.figure or rec.last is None:
         return
+    comm = rec.comm
     last = rec.last
     hydraulic = case.kind == "hydraulic"
     plot.plot_state(setup.model, last.state, out_dir / "field.png", field=_field(case),
@@ -235,10 +238,10 @@ def _figures(setup: Setup, rec: lp.Recorder, out_dir: Path, case) -> None:
     if case.kind != "static":
         paths = {f"crack {k}": c.points for k, c in enumerate(setup.geometry.cracks)}
         plot.plot_paths(out_dir / "path.png", paths, setup.geometry.cavities, bounds=setup.obstacles.bounds,
-                        title=f"{case.name}: crack path", holes=setup.model.md.holes)
-    if hydraulic and MPI.COMM_WORLD.rank == 0 and rec.step_rows:
+                        title=f"{case.name}: crack path", holes=setup.model.md.holes, comm=comm)
+    if hydraulic and comm.rank == 0 and rec.step_rows:
         rows = rec.step_rows
         names = [i.name for i in rec.strategy.hm.injections]
         plot.plot_series(out_dir / "pressure.png", [float(r["t"]) for r in rows],
                          {f"p at {n} (MPa)": [_value(r.get(f"p_{n}")) / 1e6 for r in rows] for n in names},
-                         "time (s)", "pressure (MPa)", title=f"{case.name}: injection pressure")
+                         "time (s)", "pressure (MPa)", title=f"{case.name}: injection pressure", comm=comm)

@@ -49,7 +49,7 @@ class Recorder:
     pressure.csv, junctions.csv, steps/sifs_XXXX.csv, steps/contact_XXXX.csv
     (the contact state of every crack facet with contact, ``io.contact_rows``), the probes
     of the set-up (steps/probes_XXXX.csv, ``dolfrac.probes``), the ParaView series and the
-    restart states."""
+    restart states, written by rank 0 of the run's ``comm``."""
 
     def __init__(self, out_dir: Path | None, setup: Setup, strategy, writer=None, comm=MPI.COMM_WORLD,
                  previous: tuple[list, list, list] = ([], [], [])):
@@ -81,18 +81,18 @@ class Recorder:
         if self.out is None:
             return
         t0 = time.perf_counter()
-        dio.write_table(self.out / "tips.csv", self.tip_rows)
+        dio.write_table(self.out / "tips.csv", self.tip_rows, self.comm)
         if self.step_rows:
-            dio.write_table(self.out / "pressure.csv", self.step_rows)
+            dio.write_table(self.out / "pressure.csv", self.step_rows, self.comm)
         dio.write_table(self.out / "steps" / f"sifs_{s.step:04d}.csv",
-                        [{"tip": r["tip"], **rad} for r in s.sifs for rad in r["radii"]])
+                        [{"tip": r["tip"], **rad} for r in s.sifs for rad in r["radii"]], self.comm)
         if s.state.contact is not None:
-            dio.write_table(self.out / "steps" / f"contact_{s.step:04d}.csv", dio.contact_rows(s.state))
+            dio.write_table(self.out / "steps" / f"contact_{s.step:04d}.csv", dio.contact_rows(s.state), self.comm)
         if self.setup.probes:
             from dolfrac import probes
 
             dio.write_table(self.out / "steps" / f"probes_{s.step:04d}.csv",
-                            probes.sample(self.setup.model, s.state, self.setup.probes, s.step))
+                            probes.sample(self.setup.model, s.state, self.setup.probes, s.step), self.comm)
         if self.writer is not None:
             self.writer.write(s.state, s.step, st.time(s))
         timer.add("output", time.perf_counter() - t0)
@@ -103,7 +103,7 @@ class Recorder:
         if self.out is not None:
             from dolfrac import io as dio
 
-            dio.write_table(self.out / "junctions.csv", self.junction_rows)
+            dio.write_table(self.out / "junctions.csv", self.junction_rows, self.comm)
 
     def save_state(self, step: int, kinks: dict, corrections: int) -> None:
         """The restart state of step ``step`` (what it starts from)."""
@@ -121,7 +121,7 @@ class Recorder:
             if arrays:
                 with dio.atomic_write(path.with_suffix(".npz"), "wb") as f:
                     np.savez(f, **arrays)
-            dio.write_json(path, state)
+            dio.write_json(path, state, self.comm)
 
 
 def load_geometry(path: Path, geo) -> dict:
