@@ -231,9 +231,16 @@ class EnrichedProblem:
             opts["snes_type"] = "ksponly"
             opts.pop("snes_linesearch_type")
         opts.update(options)
+        self.damping = float(opts.get("snes_linesearch_maxlambda", opts.get("snes_linesearch_damping", 1.0)))
         self.snes.setOptionsPrefix(self.prefix)
         with options_set(self.prefix, opts):
             self.snes.setFromOptions()
+
+    def _set_damping(self, damping: float) -> None:
+        """The line search's largest (the basic one's fixed) step length
+        (``-snes_linesearch_maxlambda``; ``-snes_linesearch_damping`` before PETSc 3.24)."""
+        with options_set(self.prefix, {"snes_linesearch_maxlambda": damping, "snes_linesearch_damping": damping}):
+            self.snes.getLineSearch().setFromOptions()
 
     # -- field transfer -----------------------------------------------------------
     def update_fields(self, x: PETSc.Vec) -> None:
@@ -365,19 +372,28 @@ class EnrichedProblem:
         self._assemble_K(x)
         self._K_current = True
 
-    def solve(self, x0: PETSc.Vec | None = None, linesearch: str | None = None) -> PETSc.Vec:
+    def solve(self, x0: PETSc.Vec | None = None, linesearch: str | None = None, damping: float | None = None,
+              max_it: int | None = None) -> PETSc.Vec:
         """Solve F(U) = 0 from x0 (default: the current ``x``); raises SolveError.
-        ``linesearch``: a PETSc line-search type for this solve only (e.g. "l2")."""
+        For this solve only: ``linesearch``, a PETSc line-search type (e.g. "l2");
+        ``damping``, the fixed step length of the line search (``-snes_linesearch_damping``);
+        ``max_it``, the Newton iteration limit."""
         if x0 is not None:
             x0.copy(self.x)
-        if linesearch is not None:
+        if linesearch is not None or damping is not None or max_it is not None:
             ls = self.snes.getLineSearch()
-            old = ls.getType()
-            ls.setType(linesearch)
+            old_type, old_it = ls.getType(), self.snes.getTolerances()[3]
+            ls.setType(linesearch or old_type)
+            if damping is not None:
+                self._set_damping(damping)
+            self.snes.setTolerances(max_it=old_it if max_it is None else max_it)
             try:
                 return self.solve()
             finally:
-                ls.setType(old)
+                ls.setType(old_type)
+                if damping is not None:
+                    self._set_damping(self.damping)
+                self.snes.setTolerances(max_it=old_it)
         self.history.clear()
         tm = self.timings
         t0, inner = time.perf_counter(), tm["assembly"] + tm["PtAP"] + tm["residual"] + tm["constraints"]

@@ -70,9 +70,12 @@ def positive_part(x, eps):
 
 def penalty(gap, kN, smooth=None):
     """σ_N = k_N·max(gap, 0) (Pa) for the closure gap = w_0 − g_N (m) past the touching
-    gap w_0; with ``smooth`` (m, a ``fem.Constant``) the ramp rounded over that width,
-    k_N·``positive_part``(gap, ε) (σ_N = k_N ε/2 at gap 0)."""
-    return kN * (ufl.max_value(gap, 0.0) if smooth is None else positive_part(gap, smooth))
+    gap w_0; with ``smooth`` (m, a ``fem.Constant``) > 0 the ramp rounded over that width,
+    k_N·``positive_part``(gap, ε) (σ_N = k_N ε/2 at gap 0; a Newton homotopy), exact at 0."""
+    ramp = ufl.max_value(gap, 0.0)
+    if smooth is None:
+        return kN * ramp
+    return kN * ufl.conditional(ufl.gt(smooth, 0.0), positive_part(gap, smooth), ramp)
 
 
 def contact_law(jump_u, n_plus, kN, kT, strength: Callable, offset=0.0, normal: Callable = penalty, smooth=None):

@@ -98,7 +98,7 @@ class Coupled:
     dt: fem.Constant
     w_res: fem.Constant
     source: PETSc.Vec
-    smooth: fem.Constant  # width (m) of the rounded contact ramp (``contact.penalty``; ``_solve_globalised``)
+    smooth: fem.Constant  # width (m) of the rounded contact ramp, 0: exact (``contact.penalty``; ``_solve_globalised``)
 
 
 Samples = tuple[np.ndarray, np.ndarray, np.ndarray]  # (σ_q, w_q·weight_q, weight_q)
@@ -213,11 +213,6 @@ class HydraulicModel:
         if residual_aperture <= 0:
             raise ValueError(f"residual_aperture: must be > 0 (got {residual_aperture})")
         self.residual_aperture = float(residual_aperture)
-        # the contact ramp of every face in the coupled solve is rounded over a width ε
-        # (``contact.penalty``): ε = 10⁻³ w_r in the model (σ_N = k_N ε/2, a few kPa, at
-        # gap 0; ~k_N ε²/4|gap| elsewhere: nothing); a Newton solve that fails is retried
-        # along ε = 10 w_r … 10⁻³ w_r (``_solve_globalised``)
-        self.contact_width = 1e-3 * self.residual_aperture
         if stabilization < 0:
             raise ValueError(f"stabilization: must be >= 0 (got {stabilization})")
         self.stabilization = float(stabilization)
@@ -268,7 +263,7 @@ class HydraulicModel:
         z = ufl.TestFunction(es.W)
         hf = self.hf_contact
         kT, tan_phi, cf = (fem.Constant(cm, float(v)) for v in (hf.kT, np.tan(hf.phi_f), hf.c_f))
-        smooth = fem.Constant(cm, self.contact_width)
+        smooth = fem.Constant(cm, 0.0)  # the exact contact ramp (rounded only by ``_solve_globalised``)
         F_fluid = fluid_terms(es, w, z, dS, dt, fem.Constant(cm, self.fluid.mu),
                               fem.Constant(cm, self.penalty), self.law, w_res,
                               stab=fem.Constant(cm, self.stabilization * m.bg.hmin**3 / m.material.E_prime),
@@ -530,14 +525,15 @@ class HydraulicModel:
         pb.x.assemble()
 
     def _first_solve(self, es, cp: Coupled, previous) -> None:
-        """The first Newton solve on a space (Δt set): from the previous step's
-        solution carried over (``_carry``), else, or if that fails, from a closed crack
-        by a homotopy in the residual aperture, from 10⁻³ h_min down to its value."""
+        """The first Newton solve on a space (Δt set), each solve with the fallbacks of
+        ``_solve_globalised``: from the previous step's solution carried over
+        (``_carry``), else, or if that fails, from a closed crack by a homotopy in the
+        residual aperture, from 10⁻³ h_min down to its value."""
         pb = cp.problem
         if previous is not None:
             self._carry(es, pb, previous)
             try:
-                pb.solve()
+                _solve_globalised(cp)
                 return
             except slv.SolveError:
                 pass
@@ -545,7 +541,7 @@ class HydraulicModel:
         try:
             for w_r in np.geomspace(1e-3 * self.el.bg.hmin, self.residual_aperture, 4)[:-1]:
                 cp.w_res.value = w_r
-                pb.solve()
+                _solve_globalised(cp)
         finally:
             cp.w_res.value = self.residual_aperture
         _solve_globalised(cp)
@@ -726,28 +722,33 @@ def aperture_at(samples: Samples, sigma, outside: float | None = 0.0):
 
 
 def _solve_globalised(cp: Coupled) -> None:
-    """Plain Newton (the paper's); if it fails, once more from the same guess with the
-    l2 line search; if that fails too (faces that flip between open and closed under the
-    contact penalty make Newton cycle between two iterates), a homotopy in the contact
-    ramp from the same guess: Newton at rounding widths 10⁴ ε … ε (``contact_width`` ε;
-    10 w_r makes the ramp smooth on the scale of the cycling), each from the last, ending
-    on the model's own ε: what is solved is always the model's problem."""
+    """Plain Newton (the paper's); if it fails, from the same guess: with the l2 line
+    search; with the backtracking (bt) line search, up to 60 iterations; damped Newton
+    (step length ½, up to 60 iterations: faces that flip between open and closed under
+    the contact penalty make full Newton steps cycle between two iterates, shorter steps
+    break the cycle); then a homotopy in the contact ramp: Newton with the ramp rounded
+    over ε = 10 w_r … 10⁻³ w_r (``contact.penalty``), each from the last, and at last the
+    model's exact ramp. What is solved in the end is always the model's problem."""
     pb = cp.problem
     x0 = pb.x.copy()
-    final = float(cp.smooth.value)
     try:
-        try:
-            pb.solve()
-        except slv.SolveError:
+        for kwargs in ({}, {"linesearch": "l2"}, {"linesearch": "bt", "max_it": 60}, {"damping": 0.5, "max_it": 60}):
             try:
-                pb.solve(x0, linesearch="l2")
-            except slv.SolveError:
-                x0.copy(pb.x)
-                for eps in np.geomspace(1e4 * final, final, 5):
-                    cp.smooth.value = eps
-                    pb.solve()
+                pb.solve(x0, **kwargs)
+                return
+            except slv.SolveError as exc:
+                error = exc
+        x0.copy(pb.x)
+        try:
+            for eps in np.geomspace(10.0, 1e-3, 5) * cp.w_res.value:
+                cp.smooth.value = eps
+                pb.solve()
+        except slv.SolveError:
+            raise error from None
+        finally:
+            cp.smooth.value = 0.0
+        pb.solve()
     finally:
-        cp.smooth.value = final
         x0.destroy()
 
 
