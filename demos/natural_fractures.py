@@ -20,7 +20,6 @@ HF–NF decisions of ``junctions.csv`` (cross or arrest, μ against μ_c).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
