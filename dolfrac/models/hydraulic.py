@@ -723,16 +723,17 @@ def aperture_at(samples: Samples, sigma, outside: float | None = 0.0):
 
 def _solve_globalised(cp: Coupled) -> None:
     """Plain Newton (the paper's); if it fails, from the same guess: with the l2 line
-    search; with the backtracking (bt) line search, up to 60 iterations; damped Newton
-    (step length ½, up to 60 iterations: faces that flip between open and closed under
-    the contact penalty make full Newton steps cycle between two iterates, shorter steps
-    break the cycle); then a homotopy in the contact ramp: Newton with the ramp rounded
+    search; with the backtracking (bt) line search and damped Newton (step length ½), each
+    with 3× the Newton iterations set (60 by default: faces that flip between open and
+    closed under the contact penalty make full Newton steps cycle between two iterates,
+    shorter steps break the cycle); then a homotopy in the contact ramp: Newton with the ramp rounded
     over ε = 10 w_r … 10⁻³ w_r (``contact.penalty``), each from the last, and at last the
     model's exact ramp. What is solved in the end is always the model's problem."""
     pb = cp.problem
     x0 = pb.x.copy()
     try:
-        for kwargs in ({}, {"linesearch": "l2"}, {"linesearch": "bt", "max_it": 60}, {"damping": 0.5, "max_it": 60}):
+        n = 3 * pb.snes.getTolerances()[3]  # the slower fallbacks get 3× the Newton iterations set
+        for kwargs in ({}, {"linesearch": "l2"}, {"linesearch": "bt", "max_it": n}, {"damping": 0.5, "max_it": n}):
             try:
                 pb.solve(x0, **kwargs)
                 return
