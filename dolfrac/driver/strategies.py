@@ -28,7 +28,10 @@ from dolfrac.forms.contact import STATES, FaceContact, face_states
 from dolfrac.models.elastic import ElasticModel, State
 from dolfrac.propagation import advance as adv
 
-HOLD_LIMIT = 6  # consecutive held steps (every tip sub-critical at the longest admissible Δt) that end a run
+# consecutive held steps (every tip sub-critical at the longest admissible Δt) that end a
+# run, the last one at least as long as the longest step before them (after a step cut
+# short by a jump, Δt takes several held steps to grow back: those are no arrest)
+HOLD_LIMIT = 6
 
 
 @dataclass
@@ -210,6 +213,8 @@ class FluidDriven:
         self.stages = tuple(stages)
         self.pending: list[int] = []  # stage fractures whose pumping has ended: propped before the next solve
         self.held = 0
+        self.dt_peak = 0.0  # the longest Δt of the run so far (s)
+        self.dt_last = 0.0
         self.totals = {"solves": 0, "iterations": 0, "failures": 0}
         self.timings: dict[str, float] = {}
 
@@ -271,6 +276,7 @@ class FluidDriven:
         self.dt_prev = None if math.isfinite(brk) and t1 >= brk * (1 - 1e-12) else rec.dt
         self.dt_guess = rec.dt
         self.held = self.held + 1 if rec.outcome == "capped" else 0
+        self.dt_last, self.dt_peak = rec.dt, max(self.dt_peak, rec.dt)
         for k in self.totals:
             self.totals[k] += getattr(rec, k)
         self.pending = [st.crack for st in self.stages if st.crack in self.hm.hf and t1 >= st.t_end * (1 - 1e-12)]
@@ -330,7 +336,7 @@ class FluidDriven:
             on = [t for t, a in zip(s.es.tips, s.can_grow) if a]
             if geo.cavities and on and all(adv.past_cavities(t, geo.cavities) for t in on):
                 return "past the cavities: every active tip is beyond every cavity"
-        if self.held >= HOLD_LIMIT:
+        if self.held >= HOLD_LIMIT and self.dt_last >= self.dt_peak * (1 - 1e-12):
             shut = not np.any(s.can_grow & _open(s.sifs))
             return (f"arrested: every active tip stayed {'shut (K_I ≤ 0)' if shut else 'sub-critical'} over "
                     f"{HOLD_LIMIT} steps at the longest admissible Δt (t = {self.fs.t:.4g} s)")
@@ -361,7 +367,7 @@ class FluidDriven:
     def snapshot(self) -> tuple[dict, dict]:
         """(JSON data, arrays) of what the next step starts from."""
         data = {"fluid": self.fs.to_json(), "dt_prev": self.dt_prev, "dt_guess": self.dt_guess, "held": self.held,
-                "totals": self.totals, "pending": self.pending}
+                "dt_peak": self.dt_peak, "dt_last": self.dt_last, "totals": self.totals, "pending": self.pending}
         arrays = {}
         if self.previous is not None:
             es, x = self.previous
@@ -374,6 +380,7 @@ class FluidDriven:
 
         self.fs = FluidState.from_json(data["fluid"])
         self.dt_prev, self.dt_guess, self.held = data["dt_prev"], data["dt_guess"], int(data["held"])
+        self.dt_peak, self.dt_last = float(data.get("dt_peak", 0.0)), float(data.get("dt_last", 0.0))
         self.totals = {k: int(v) for k, v in data["totals"].items()}
         self.pending = [int(k) for k in data.get("pending", [])]
         self.hm.sync(setup.geometry, self.fs)
