@@ -652,8 +652,11 @@ class HydraulicModel:
                 if dt_mb is not None:
                     dt = min(max(dt_mb, bounds.dt_min), bounds.dt_max)
                     trial = evaluate_at(dt)
+                    if trial is None and evaluate_at(bounds.dt_min) is not None:
+                        trial = evaluate_at(dt)  # continued in Δt from the converged seed at Δt_min
                     if trial is None:
-                        raise timestep.SearchError(f"Newton fails at the mass-balance Δt = {dt:.4g} s")
+                        raise timestep.SearchError(f"Newton fails at the mass-balance Δt = {dt:.4g} s (and on the "
+                                                   f"way from Δt_min = {bounds.dt_min:.4g} s)")
                     why = "mass balance" if dt == dt_mb else \
                         f"mass balance ({dt_mb:.4g} s) limited to [{bounds.dt_min:.4g}, {bounds.dt_max:.4g}] s"
                     if dt > self.search.growth * dt_guess:
