@@ -426,7 +426,15 @@ def build_subcells(cells_x: np.ndarray, region: np.ndarray, cls: CellClassificat
     pts = tris.reshape(-1, 2)
     hmin = np.sqrt(np.abs(triangle_area(cells_x[region])).min())
     x, inv = merge_points(pts, GEOM_TOL * hmin * 10)
-    return SubCells(x, inv.reshape(-1, 3).astype(np.int64), parent)
+    cells = inv.reshape(-1, 3).astype(np.int64)
+    # a sliver whose vertices merged (a crack within the tolerance of a node or an edge)
+    # has no area: it is dropped, and the vertices only it used with it
+    # (``dolfinx.mesh.create_mesh`` does not check for repeated vertices: they corrupt the heap)
+    keep = (cells[:, 0] != cells[:, 1]) & (cells[:, 1] != cells[:, 2]) & (cells[:, 0] != cells[:, 2])
+    if not keep.all():
+        used, cells = np.unique(cells[keep], return_inverse=True)
+        x, cells, parent = x[used], cells.reshape(-1, 3).astype(np.int64), parent[keep]
+    return SubCells(x, cells, parent)
 
 
 def _touches(cav: Cavity, tri: np.ndarray) -> bool:

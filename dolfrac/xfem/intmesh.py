@@ -59,6 +59,23 @@ def _keep_local(comm, nparts, cell_types, cells):
     return graph.adjacencylist(np.full((n, 1), comm.rank, dtype=np.int32))._cpp_object
 
 
+def _check_subcells(sub) -> None:
+    """Refuse sub-cells that ``create_mesh`` cannot take (it does not check: a vertex index
+    out of range corrupts the heap): indices within the vertices, finite coordinates,
+    three distinct vertices per cell."""
+    c, x = np.asarray(sub.cells), np.asarray(sub.x)
+    bad = []
+    if c.size and (c.min() < 0 or c.max() >= len(x)):
+        bad.append(f"vertex indices in [{c.min()}, {c.max()}] for {len(x)} vertices")
+    if not np.all(np.isfinite(x)):
+        bad.append(f"{int(np.sum(~np.isfinite(x).all(axis=1)))} vertices with non-finite coordinates")
+    if c.size and np.any((c[:, 0] == c[:, 1]) | (c[:, 1] == c[:, 2]) | (c[:, 0] == c[:, 2])):
+        bad.append("cells with a repeated vertex")
+    if bad:
+        raise RuntimeError("cut sub-cells are invalid (" + "; ".join(bad) + "): the integration mesh "
+                           "cannot be built for this geometry")
+
+
 def build(bg: Background, geo: Geometry, cls: cut.CellClassification, tips: list, enriched_cell: np.ndarray,
           opts: cut.CutOptions, splits=()) -> IntegrationMesh:
     """The integration mesh of the cut region: the cells touched by a crack, cut by a
@@ -78,6 +95,7 @@ def build(bg: Background, geo: Geometry, cls: cut.CellClassification, tips: list
     sub = cut.build_subcells(bg.cells_x(), region_cells, cls, geo.cracks, geo.cavities, tips, opts,
                              bg.cavity_cache, splits)
     std_cells = np.nonzero(~region & ~cls.inside[:n])[0].astype(np.int32)
+    _check_subcells(sub)
     comm = bg.mesh.comm
     voff = comm.exscan(len(sub.x)) or 0
     el = ufl.Mesh(basix.ufl.element("Lagrange", "triangle", 1, shape=(2,)))
