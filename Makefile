@@ -107,13 +107,17 @@ demo: venv
 
 # pytest's own exit codes are kept: 5 ("no tests collected") fails the target like any
 # other non-zero code, so CI cannot pass without running tests. The default suite runs in
-# two pytest processes (test files a-m, then the rest): one process for all of it was
-# ended part-way (twice, at ~365 of 426 tests, with no message) on this machine.
-TESTS_FIRST := $(sort $(wildcard tests/test_[a-m]*.py))
-TESTS_REST := $(filter-out $(TESTS_FIRST),$(sort $(wildcard tests/test_*.py)))
+# three pytest processes (test files a-h, i-m, then the rest): one process for all of it was
+# ended part-way (twice, at ~365 of 426 tests, with no message), and the a-m process of the
+# two-process split died with a segmentation fault at its 368th test (2026-12-22), each
+# file passing on its own: native state accumulating in a long process.
+TESTS_FIRST := $(sort $(wildcard tests/test_[a-h]*.py))
+TESTS_MID := $(sort $(wildcard tests/test_[i-m]*.py))
+TESTS_REST := $(filter-out $(TESTS_FIRST) $(TESTS_MID),$(sort $(wildcard tests/test_*.py)))
 test: venv
 ifeq ($(strip $(PYTEST_ARGS)),)
 	$(PY) -m pytest -q --timeout=$(PYTEST_TIMEOUT) $(TESTS_FIRST)
+	$(PY) -m pytest -q --timeout=$(PYTEST_TIMEOUT) $(TESTS_MID)
 	$(PY) -m pytest -q --timeout=$(PYTEST_TIMEOUT) $(TESTS_REST)
 else
 	$(PY) -m pytest -q --timeout=$(PYTEST_TIMEOUT) $(PYTEST_ARGS)

@@ -191,7 +191,7 @@ class TipBranch:
 
     Nodes: those of the cell containing the tip, plus all nodes within the enrichment
     radius r_e = min(``tip_radius_factor``·h_tip, ½ a_tip, the straight part behind the tip,
-    the clearance to other discontinuities) of it (``radius``; a_tip the
+    the clearance to cavities) of it (``radius``; a_tip the
     crack scale, ``crack_scale``): a disk of r_e/h_tip tip elements, geometrical (fixed
     in metres) where ½ a_tip is the smaller. With the tip cell alone (topological) the
     SIFs converge visibly slower; the cost grows as (r_e/h_tip)² enriched nodes.
@@ -231,16 +231,15 @@ class TipBranch:
         straight part, ``Crack.straight_length``) they are no longer the asymptote, and on
         a path that kinks at every step (a fluid-driven tip beside a cavity, 8 tip elements
         across three kinks of 20-60°) they left Newton cycling at every Δt of a step. Nor
-        do they hold across another discontinuity: the disk also stays within 0.9 of the
-        clearance to the nearest cavity or other crack (at least one tip element; a tip
-        8 cm from a cavity had tip-enriched nodes in the void and Newton failed)."""
+        do they hold across a void: the disk also stays within 0.9 of the clearance to the
+        nearest cavity (at least one tip element; a tip 8 cm from a cavity had
+        tip-enriched nodes in the void and Newton failed). Another crack within the disk is
+        taken by the junction enrichment (``Junction``), so it does not bound it."""
         tip, h = ctx.tips[t], ctx.tip_h[t]
         geo = ctx.geo
         straight = geo.cracks[tip.crack].straight_length(tip.end)
         x = tip.position[None]
-        clear = min([abs(float(c.levelset(x)[0])) for c in geo.cavities]
-                    + [abs(float(c.signed_distance(x)[0])) for k, c in enumerate(geo.cracks) if k != tip.crack],
-                    default=np.inf)
+        clear = min((abs(float(c.levelset(x)[0])) for c in geo.cavities), default=np.inf)
         floor = min(2.0, ctx.tip_radius_factor) * h
         return min(ctx.tip_radius_factor * h, 0.5 * TipBranch.crack_scale(geo, tip), max(straight, floor),
                    max(0.9 * clear, h))
