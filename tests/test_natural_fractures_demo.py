@@ -6,21 +6,16 @@ strength), and the fluid is conserved. Case (b)'s run fails next to its X-juncti
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
 import dolfrac  # noqa: F401
+from tests.test_demos import _load
 
-DEMO = Path(__file__).resolve().parents[1] / "demos" / "natural_fractures.py"
 
 
 @pytest.fixture(scope="module")
 def cases(tmp_path_factory):
-    spec = importlib.util.spec_from_file_location("natural_fractures", DEMO)
-    demo = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(demo)
+    demo = _load("natural_fractures")
     out = tmp_path_factory.mktemp("natural_fractures")
     with pytest.raises(SystemExit):
         demo.main(["--out", str(out)])

@@ -5,15 +5,12 @@ hold, and the two about the ellipses do not (the README says by how much and why
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
 import dolfrac  # noqa: F401
+from tests.test_demos import _load
 from dolfrac import io
 
-DEMO = Path(__file__).resolve().parents[1] / "demos" / "section_4_1.py"
 # trend → whether dolfrac reproduces it (README, "Section 4.1 study")
 EXPECTED = {
     "λ = 0.9 (Case 1) deflects more than λ = 0.8 (base)": True,
@@ -28,9 +25,7 @@ EXPECTED = {
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
-    spec = importlib.util.spec_from_file_location("section_4_1", DEMO)
-    demo = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(demo)
+    demo = _load("section_4_1")
     out = tmp_path_factory.mktemp("section_4_1")
     with pytest.raises(SystemExit):  # the vertical ellipse's run fails (README)
         demo.main(["--out", str(out)])
