@@ -29,15 +29,14 @@ from dataclasses import dataclass
 
 import numpy as np
 import ufl
-from dolfinx import fem, jit
+from dolfinx import fem
 from dolfinx.fem import petsc as fpetsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
-# Another process compiling the same form holds its lock: wait for it as long as an
-# enriched form can take to compile on a loaded machine (DOLFINx waits 10 s by default,
-# then fails), e.g. the runs of a study started in parallel.
-jit.DOLFINX_DEFAULT_JIT_OPTIONS["timeout"] = (900, jit.DOLFINX_DEFAULT_JIT_OPTIONS["timeout"][1])
+from dolfrac import jitcache
+
+jitcache.configure()
 
 DEFAULT_OPTIONS = {
     "snes_type": "newtonls",

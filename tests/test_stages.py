@@ -56,7 +56,10 @@ def test_stage_1_grows_then_stage_2(stages):
     assert any(r["advance"] > 0 for r in before if r["crack"] == 0)
     assert all(r["advance"] == 0 for r in before if r["crack"] == 1)  # idle: closed by stage 1
     assert any(r["advance"] > 0 for r in after if r["crack"] == 1)
-    assert all(r["advance"] == 0 for r in after if r["crack"] == 0)  # shut in: it keeps its fluid, grows no more
+    # shut in, stage 1 keeps its fluid (test_each_stage_keeps_its_volume); it is left just
+    # below K_IC, and the stress shadow of stage 2 (tensile σ_yy beside stage 2's tips) may
+    # bring it back to K_IC: it then grows only at a critical tip, never below it
+    assert all(r["ratio"] >= 0.99 for r in after if r["crack"] == 0 and r["advance"] > 0)
     # the step that reaches the switch ends on it (a step never crosses a breakpoint)
     assert any(r["t"] == pytest.approx(T_SWITCH, rel=1e-12) for r in rows)
 
