@@ -66,6 +66,17 @@ def options_set(prefix: str, options: dict):
             db.delValue(f"{prefix}{k}")
 
 
+
+def global_values(comm, x: PETSc.Vec, j: np.ndarray) -> np.ndarray:
+    """The entries of x at the global indices ``j`` (the same on every rank), on every
+    rank (each summed from its owner)."""
+    lo, hi = x.getOwnershipRange()
+    j = np.asarray(j, dtype=np.int64)
+    mine = (j >= lo) & (j < hi)
+    out = np.zeros(len(j))
+    out[mine] = x.array_r[j[mine] - lo]
+    return comm.allreduce(out, op=MPI.SUM)
+
 class SolveError(RuntimeError):
     """A solve that did not converge; ``history`` holds the residual norms."""
 
@@ -295,8 +306,7 @@ class EnrichedProblem:
         return M
 
     def _column_value(self, x: PETSc.Vec, j: int) -> float:
-        lo, hi = x.getOwnershipRange()
-        return self.es.comm.allreduce(float(x.array_r[j - lo]) if lo <= j < hi else 0.0, op=MPI.SUM)
+        return global_values(self.es.comm, x, np.array([j]))[0]
 
     def _assemble_K(self, x: PETSc.Vec) -> None:
         """K ← Σ PᵀAP over the Jacobian's parts (a constant part only once) + the fixed

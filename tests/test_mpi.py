@@ -27,6 +27,7 @@ import pytest
 from mpi4py import MPI
 
 from dolfrac import io
+from dolfrac.case import parse_case
 
 pytestmark = pytest.mark.mpi
 
@@ -178,24 +179,46 @@ driver.run_case(parse_case(json.load(open(sys.argv[1]))), sys.argv[2], progress=
 """
 
 
-def test_wellbore_hydraulic_run_is_rank_independent(tmp_path):
-    """The fluid-driven run from a meshed wellbore (fluid dofs on rank 0, the wall
-    load column, the Δt search) gives the serial pressure history on 2 ranks."""
+def _diagonal_case(name):
+    """A mouth-fed HF along the diagonal of a uniform plate: any two-way partition of
+    the plate cuts it, so that its fluid network is spread over the ranks."""
+    return parse_case({
+        "case": {"name": name, "kind": "hydraulic"},
+        "mesh": {"generator": "plate", "params": {"width": 8.0, "height": 8.0, "h": 0.2}},
+        "material": {"E_GPa": 30.0, "nu": 0.2, "K_IC_MPa_sqrtm": 2.0},
+        "bc": [{"type": "point_fixed", "point": [-4.0, -4.0]}, {"type": "point_roller_y", "point": [4.0, -4.0]}],
+        "crack": [{"points": [[-2.0, -2.0], [2.0, 2.0]]}],
+        "fluid": {"mu": 1e-5, "Q_inj": 1e-3},
+        "propagation": {"increment": 0.2, "max_steps": 2},
+        "output": {"xdmf": False, "figure": False},
+    })
+
+
+@pytest.mark.parametrize("which", ["wellbore", "diagonal"])
+def test_hydraulic_run_is_rank_independent(tmp_path, which):
+    """Fluid-driven runs (a meshed wellbore: the wall load column, the lumped wellbore
+    dof; a diagonal crack: a fluid network over both ranks) give the serial pressure
+    history on 2 ranks, and every fluid dof is owned once (by the rank that owns its
+    crack vertex)."""
     _require("mpiexec")
     sys.path.insert(0, str(Path(__file__).parent))
     from test_hydraulic import _wellbore_case
 
-    case = _wellbore_case("wellbore_mpi")
+    case = _wellbore_case("wellbore_mpi") if which == "wellbore" else _diagonal_case("diagonal_mpi")
     case = case.model_copy(update={"propagation": case.propagation.model_copy(update={"max_steps": 2})})
     (tmp_path / "case.json").write_text(json.dumps(case.model_dump(mode="json")))
-    rows = {}
+    rows, nets = {}, {}
     for n in (1, 2):
         out = tmp_path / f"n{n}"
         proc = _run([str(MPIEXEC), "-n", str(n), sys.executable, "-c", WELLBORE, str(tmp_path / "case.json"),
                      str(out)])
         assert proc.returncode == 0, proc.stderr[-4000:]
         rows[n] = io.read_table(out / "pressure.csv")
+        nets[n] = json.loads((out / "summary.json").read_text())["fluid_dofs_per_rank"]
     assert len(rows[1]) == len(rows[2]) == 3
+    assert len(nets[2]) == 2 and sum(nets[2]) == sum(nets[1])
+    if which == "diagonal":
+        assert min(nets[2]) > 0.25 * sum(nets[2]), nets[2]
     for a, b in zip(rows[1], rows[2]):
         for k in ("t", "p_inj", "w_inj", "stored"):
             assert b[k] == pytest.approx(a[k], rel=1e-8), k

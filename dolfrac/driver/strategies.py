@@ -346,6 +346,8 @@ class FluidDriven:
         out = {"time_s": self.fs.t, "newton_iterations": self.totals["iterations"],
                "dt_search_solves": self.totals["solves"], "newton_failures": self.totals["failures"],
                "contact": contact_summary(s.state)}
+        if s.es.fluid is not None:  # the owned fluid unknowns of each rank (``fluid.FluidNetwork``)
+            out["fluid_dofs_per_rank"] = s.es.comm.allgather(s.es.fluid.imap.size_local)
         if self.stages:
             out["stages"] = [self.stage_summary(st, s.es.geo) for st in self.stages]
         return out

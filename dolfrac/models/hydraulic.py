@@ -375,8 +375,7 @@ class HydraulicModel:
         L_bg = ufl.dot(ufl.FacetNormal(bg.mesh), ufl.TestFunction(bg.V)) * ds_bg(wall)
         L_cut = ufl.dot(ufl.FacetNormal(es.cmesh), fields.facet_displacement(es, ufl.TestFunction(es.W), None,
                                                                              boundary=True)) * ds(wall)
-        cols = es.comm.bcast([int(es.columns.indices("p")[d]) for d in sorted(dofs)] if es.comm.rank == 0 else None)
-        return tuple(slv.ColumnLoad(j, L_bg, L_cut, es.pressure_scale) for j in cols)
+        return tuple(slv.ColumnLoad(int(j), L_bg, L_cut, es.pressure_scale) for j in _p_columns(es, sorted(dofs)))
 
     # -- arc lengths, fronts, injection dofs --------------------------------------
     def sigma(self, geo: Geometry, k: int, x: np.ndarray) -> np.ndarray:
@@ -401,9 +400,7 @@ class HydraulicModel:
     def injection_pressure(self, es: EnrichedSpace, x: PETSc.Vec, inj: Injection) -> float:
         """The fluid pressure (Pa) at an injection point."""
         dof = es.fluid.dof[inj.crack][self._injection_node(es, inj)]
-        col = int(es.columns.indices("p")[dof]) if es.comm.rank == 0 else 0
-        val = es.pressure_scale * float(x.getValue(col)) if es.comm.rank == 0 else 0.0
-        return es.comm.bcast(val, root=0)
+        return es.pressure_scale * float(slv.global_values(es.comm, x, _p_columns(es, [dof]))[0])
 
     # -- storage, leak-off and injection -------------------------------------------
     def _sources(self, cp: Coupled, es, fs: FluidState, dt: float) -> dict[int, float]:
@@ -441,8 +438,8 @@ class HydraulicModel:
         vals *= es.pressure_scale  # the fluid rows are scaled with the pressure (fields.pressure)
         v = cp.source
         v.zeroEntries()
-        if es.comm.rank == 0:
-            v.setValues(es.columns.indices("p")[: fl.n].astype(PETSc.IntType) if fl.n else [], vals)
+        mine = np.nonzero(fl.owner == es.comm.rank)[0]
+        v.setValues(_p_columns(es, mine).astype(PETSc.IntType), vals[mine])
         v.assemble()
         return leaked
 
@@ -516,12 +513,12 @@ class HydraulicModel:
         at its end values beyond them)."""
         old, x_old = previous
         es.transfer(old, x_old, pb.x)
-        if es.comm.rank == 0:
-            fo, fn = old.fluid, es.fluid
-            for k in self.hf:
-                p_old = x_old.getValues(old.columns.indices("p")[fo.dof[k]].astype(PETSc.IntType))
-                p = np.interp(self.sigma(es.geo, k, fn.node_x(k)), self.sigma(old.geo, k, fo.node_x(k)), p_old)
-                pb.x.setValues(es.columns.indices("p")[fn.dof[k]].astype(PETSc.IntType), p)
+        fo, fn = old.fluid, es.fluid
+        p_all = slv.global_values(es.comm, x_old, _p_columns(old, np.arange(fo.n)))
+        for k in self.hf:
+            p = np.interp(self.sigma(es.geo, k, fn.node_x(k)), self.sigma(old.geo, k, fo.node_x(k)), p_all[fo.dof[k]])
+            mine = fn.owner[fn.dof[k]] == es.comm.rank
+            pb.x.setValues(_p_columns(es, fn.dof[k][mine]).astype(PETSc.IntType), p[mine])
         pb.x.assemble()
 
     def _first_solve(self, es, cp: Coupled, previous) -> None:
@@ -722,6 +719,11 @@ def aperture_at(samples: Samples, sigma, outside: float | None = 0.0):
         return np.zeros_like(np.asarray(sigma, float))
     order = np.argsort(s)
     return np.interp(sigma, s[order], (wq / weights)[order], left=outside, right=outside)
+
+
+def _p_columns(es: EnrichedSpace, dofs) -> np.ndarray:
+    """Global indices in the unknowns of ``es`` of the fluid dofs ``dofs`` (any rank's)."""
+    return es.columns.to_global("p", es.fluid.column[np.asarray(dofs, dtype=np.int64)])
 
 
 def _solve_globalised(cp: Coupled) -> None:

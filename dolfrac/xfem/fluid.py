@@ -5,8 +5,9 @@ enriched space).
 Fluid nodes sit where each HF crosses the edges of the background mesh, at its
 polyline vertices, tips and injection point (paper Fig. 3): exactly the vertices of
 the HF crack facets of the cut mesh. They are numbered by arc length s along each
-crack; the pressure is P1 in s. Fluid dofs are few (hundreds): rank 0 owns them all,
-the other ranks hold the ones their crack facets touch as ghosts.
+crack; the pressure is P1 in s. Each fluid dof is owned by the lowest rank whose crack
+facets use it, the other ranks that use it hold it as a ghost: the fluid unknowns are
+spread over the ranks as the crack is.
 
 The cut-mesh field space carries the pressure as one extra scalar component whose
 value at a crack vertex is the pressure of its fluid node (a row of P with a single 1),
@@ -29,18 +30,20 @@ class FluidNetwork:
     hole share one dof, whichever crack they are on: the lumped wellbore pressure,
     which connects the wings on either side and the cracks that meet in the hole.
     ``components``: the connected networks (lists of cracks that share a dof);
-    ``imap``: the fluid dof IndexMap (rank 0 owns all); ``rows``: (W dof, fluid dof,
-    weight) triplets of the pressure rows of P.
+    ``imap``: the fluid dof IndexMap (``owner``, ``column``, ``local``: see
+    ``_distribute``); ``rows``: (W dof, fluid dof, weight) triplets of the pressure rows
+    of P.
     """
 
     def __init__(self, comm, cracks: list[Crack], hf: list[int], facet_vertices: dict[int, np.ndarray],
                  vertex_x: np.ndarray, primary: dict[int, np.ndarray], h: float,
-                 extra_s: dict[int, list[float]] | None = None, holes=()):
+                 extra_s: dict[int, list[float]] | None = None, holes=(), owned_vertices: int | None = None):
         """``facet_vertices[k]``: W dofs of the crack-k facet vertices; ``primary[k]``:
         boolean per entry of it, True where the vertex is a crossing with a background
         edge (or a polyline vertex); the other crack vertices (sub-cell refinement
         points) get the pressure interpolated linearly in s between fluid nodes.
-        ``holes``: (centre, radius) of meshed wellbores the cracks run through."""
+        ``holes``: (centre, radius) of meshed wellbores the cracks run through;
+        ``owned_vertices``: the number of W dofs this rank owns (all, if None)."""
         self.cracks, self.hf = cracks, hf
         tol = 1e-9 * h
         self.s, self.dof = {}, {}
@@ -78,14 +81,35 @@ class FluidNetwork:
                 self.rows.append((v, self.dof[k][j + 1], t))
         self.n = n
         self.components = _components(hf, self.dof)
+        self._distribute(comm, owned_vertices)
+
+    def _distribute(self, comm, owned_vertices: int | None) -> None:
+        """Ownership of the fluid dofs: each dof is owned by the lowest rank that owns
+        a crack vertex carrying it (rank 0 for a dof no vertex carries), so that the
+        fluid unknowns are spread as the cut mesh is; the other ranks whose facets use it
+        hold it as a ghost.
+        ``owner[d]``, ``column[d]``: owning rank and global index in ``imap`` of every
+        dof d (the same on all ranks: owned dofs numbered by rank, then in network
+        order); ``local[d]``: its local index here (owned, then ghosts), −1 if unused."""
+        n = self.n
         used = np.unique(np.concatenate([r[1][r[2] != 0] for r in self.rows])) if self.rows else np.empty(0, int)
-        if comm.rank == 0:
-            self.imap = common.IndexMap(comm, n, np.empty(0, np.int64), np.empty(0, np.int32), 8411)
-            self.local = np.arange(n)
-        else:
-            self.imap = common.IndexMap(comm, 0, used.astype(np.int64), np.zeros(len(used), np.int32), 8411)
-            self.local = -np.ones(n, dtype=np.int64)
-            self.local[used] = np.arange(len(used))
+        nv = np.iinfo(np.int64).max if owned_vertices is None else owned_vertices
+        carried = np.unique(np.concatenate([r[1][(r[2] == 1.0) & (r[0] < nv)] for r in self.rows])) \
+            if self.rows else np.empty(0, int)
+        self.owner = np.full(n, comm.size, dtype=np.int64)
+        for r, u in enumerate(comm.allgather(carried)):
+            self.owner[u] = np.minimum(self.owner[u], r)
+        self.owner[self.owner == comm.size] = 0
+        counts = np.bincount(self.owner, minlength=comm.size)
+        order = np.argsort(self.owner, kind="stable")
+        self.column = np.empty(n, dtype=np.int64)
+        self.column[order] = np.arange(n)
+        owned = order[np.cumsum(np.concatenate([[0], counts]))[comm.rank]:][: counts[comm.rank]]
+        ghosts = np.setdiff1d(used, owned)
+        self.imap = common.IndexMap(comm, len(owned), self.column[ghosts], self.owner[ghosts].astype(np.int32), 8411)
+        self.local = -np.ones(n, dtype=np.int64)
+        self.local[owned] = np.arange(len(owned))
+        self.local[ghosts] = len(owned) + np.arange(len(ghosts))
 
     def to_dofs(self, k: int, node_values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(fluid dofs, values) of per-node values of crack k, summed over the nodes

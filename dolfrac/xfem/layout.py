@@ -56,6 +56,14 @@ class BlockLayout:
         ghosts = (ghost_nodes[:, None] + np.arange(bs)[None, :]).ravel()
         return np.concatenate([owned, ghosts])
 
+    def to_global(self, name: str, g: np.ndarray) -> np.ndarray:
+        """Global indices (the same on every rank) of the dofs ``g`` of block ``name``,
+        given by their global index in the block's IndexMap (bs 1)."""
+        b = self.names.index(name)
+        g = np.asarray(g, dtype=np.int64)
+        o = np.searchsorted(self._range_start[:, b], g, side="right") - 1  # empty ranks share the next one's start
+        return self._offset[o, b] + g - self._range_start[o, b]
+
     def owned(self, name: str) -> np.ndarray:
         """Global indices of the owned dofs of block ``name``."""
         return self.indices(name)[: self.size(name)]

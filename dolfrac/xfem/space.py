@@ -305,7 +305,7 @@ class EnrichedSpace:
             for k, p in self.fluid_points:
                 extra.setdefault(k, []).append(float(self.geo.cracks[k].arc_length(p[None])[0]))
             self.fluid = FluidNetwork(self.comm, self.geo.cracks, hf, fv, wx, primary, self.bg.hmin, extra,
-                                      self.holes)
+                                      self.holes, owned_vertices=self.W.dofmap.index_map.size_local)
             blocks["p"] = (self.fluid.imap, 1)
         self.columns = BlockLayout(blocks)
 
