@@ -1,5 +1,5 @@
 """``dolfrac bench``: wall time per phase of a static XFEM solve, against a plain solve
-(``--propagation``/``--hydraulic``: per step of whole driver runs, ``run_steps``;
+(``--propagation``/``--hydraulic``/``--two-hf``: per step of whole driver runs, ``run_steps``;
 ``--voids``: the cost of the void dofs and a quasi-static run with three voids,
 ``run_voids``; ``--scaling``: the static Griffith case and the two-stage wellbore at
 several sizes on 1 and 2 ranks, ``run_scaling``).
@@ -333,7 +333,8 @@ def table(rows: list[dict]):
 
 def run(sizes=(5000, 20000, 80000), propagation: bool = False, hydraulic: bool = False,
         json_path: Path | str | None = None, comm=MPI.COMM_WORLD, cold_jit: bool = True,
-        repeat: int = 2, warmup: bool = True, quiet: bool = False, voids: bool = False) -> dict:
+        repeat: int = 2, warmup: bool = True, quiet: bool = False, voids: bool = False,
+        two_hf: bool = False) -> dict:
     """Run the static benchmark at each size (about that many cells); print the table
     (rank 0, stderr) and write the JSON document to ``json_path``; return it.
 
@@ -341,12 +342,12 @@ def run(sizes=(5000, 20000, 80000), propagation: bool = False, hydraulic: bool =
     (imports, first calls, filling the default FFCx cache) stay out of the table.
     ``cold_jit``: measure form creation with an empty FFCx cache at the first size (it
     compiles every kernel: about a minute or more). ``repeat``: KSP solves timed per
-    size (best kept). ``propagation``/``hydraulic``: instead, time propagation steps
-    (``run_steps``); ``voids``: instead, the cost of the void dofs (``run_voids``)."""
+    size (best kept). ``propagation``/``hydraulic``/``two_hf``: instead, time propagation
+    steps (``run_steps``); ``voids``: instead, the cost of the void dofs (``run_voids``)."""
     if voids:
         return run_voids(json_path, comm, quiet)
-    if propagation or hydraulic:
-        return run_steps(propagation, hydraulic, json_path, comm, quiet)
+    if propagation or hydraulic or two_hf:
+        return run_steps(propagation, hydraulic, json_path, comm, quiet, two_hf=two_hf)
     from rich.console import Console
 
     import sys
@@ -399,11 +400,33 @@ STEP_PHASES = {
 
 
 def _step_case(kind: str, refine: int):
-    """The benchmark cases: the Section 3 panel (propagation) and a one-wing KGD
-    (hydraulic), at the default mesh (refine = 1) or with half the element size
-    (refine = 2: 4× the cells)."""
+    """The benchmark cases: the Section 3 panel (propagation), a one-wing KGD
+    (hydraulic) and two HFs pumped at once (two_hf), at the default mesh (refine = 1)
+    or with half the element size (refine = 2: 4× the cells).
+
+    two_hf: the two parallel cracks of tests/test_stages.py (plate 20 m × 20 m, 0.5 m
+    cells, 2a = 1 m at y = ±0.5 m in a box of 0.05 m cells), each with its own
+    [[injection]] at its centre pumping 1e-4 m²/s from t = 0: one fluid network over
+    two fractures, each with its own pressure, face tag and injection point (issue 11's
+    many-fracture step); 8 steps of 0.1 m, or 10 of 0.05 m in 0.025 m cells."""
     from dolfrac.case import load_case, parse_case
 
+    if kind == "two_hf":
+        h_box, increment, steps = (0.05, 0.1, 8) if refine == 1 else (0.025, 0.05, 10)
+        return parse_case({
+            "case": {"name": f"bench_two_hf_{refine}", "kind": "hydraulic"},
+            "mesh": {"generator": "plate", "params": {"width": 20.0, "height": 20.0, "h": 0.5, "refine": [
+                {"box": [-1.4, -0.8, 1.4, 0.8], "h": h_box, "width": 1.0}]}},
+            "material": {"E_GPa": 30.0, "nu": 0.2, "K_IC_MPa_sqrtm": 2.0},
+            "bc": [{"type": "point_fixed", "point": [-10.0, -10.0]},
+                   {"type": "point_roller_y", "point": [10.0, -10.0]}],
+            "crack": [{"points": [[-0.5, -0.5], [0.5, -0.5]]}, {"points": [[-0.5, 0.5], [0.5, 0.5]]}],
+            "fluid": {"mu": 1e-5},
+            "injection": [{"name": "lower", "point": [0.0, -0.5], "schedule": [[0.0, 1e-4]]},
+                          {"name": "upper", "point": [0.0, 0.5], "schedule": [[0.0, 1e-4]]}],
+            "propagation": {"increment": increment, "max_steps": steps},
+            "output": {"xdmf": False, "figure": False},
+        })
     if kind == "propagation":
         case = load_case(Path(__file__).parents[1] / "demos" / "panel_crack_to_cavity.toml")
         if refine > 1:
@@ -427,16 +450,18 @@ def _step_case(kind: str, refine: int):
     })
 
 
-def run_steps(propagation: bool, hydraulic: bool, json_path=None, comm=MPI.COMM_WORLD, quiet=False) -> dict:
+def run_steps(propagation: bool, hydraulic: bool, json_path=None, comm=MPI.COMM_WORLD, quiet=False,
+              two_hf: bool = False) -> dict:
     """Wall time per step (rebuild = cut + integration mesh + P + forms, assembly +
-    PtAP, solve, SIF, output; for hydraulic runs also the Δt search) of full driver
-    runs, at the default mesh and a 4× finer one. A warm-up run at the default mesh
-    fills the FFCx cache first (not reported)."""
+    PtAP, solve, SIF, output; for fluid-driven runs also the Δt search) of full driver
+    runs of the ``_step_case`` kinds switched on (propagation, hydraulic, two_hf), at
+    the default mesh and a 4× finer one. A warm-up run at the default mesh fills the
+    FFCx cache first (not reported)."""
     import tempfile
 
     from dolfrac import driver
 
-    kinds = [k for k, on in (("propagation", propagation), ("hydraulic", hydraulic)) if on]
+    kinds = [k for k, on in (("propagation", propagation), ("hydraulic", hydraulic), ("two_hf", two_hf)) if on]
     out = {"ranks": comm.size, "runs": []}
     for kind in kinds:
         for refine in (0, 1, 2):  # 0: warm-up
@@ -454,7 +479,7 @@ def run_steps(propagation: bool, hydraulic: bool, json_path=None, comm=MPI.COMM_
                    "peak_rss_MiB": comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, op=MPI.MAX)
                    / 1024.0,
                    **{f"{k}_per_step_s": sum(ph.get(p, 0.0) for p in v) / n for k, v in STEP_PHASES.items()}}
-            if kind == "hydraulic":
+            if case.kind == "hydraulic":
                 row["dt_search_per_step_s"] = ph.get("dt search", 0.0) / n
                 row["newton_iterations"] = s.get("newton_iterations")
                 row["newton_per_step"] = s.get("newton_iterations", 0) / n

@@ -339,6 +339,8 @@ def bench(
         "--propagation", help="Also benchmark propagation steps.")] = False,
     hydraulic: Annotated[bool, typer.Option(
         "--hydraulic", help="Also benchmark fluid-driven (hydraulic) steps.")] = False,
+    two_hf: Annotated[bool, typer.Option(
+        "--two-hf", help="Also benchmark fluid-driven steps of two HFs pumped at once.")] = False,
     voids: Annotated[bool, typer.Option(
         "--voids", help="Instead, the cost of the void dofs: static solves with 4k-70k held dofs and a "
                         "quasi-static run with three voids at 30k cells, per step by phase.")] = False,
@@ -363,8 +365,8 @@ def bench(
                                   cases=_parse_cases(cases, bench_mod.SCALING_CASES))
             return
         extra = {"voids": True} if voids else {}
-        bench_mod.run(sizes=_parse_sizes(sizes), propagation=propagation, hydraulic=hydraulic, json_path=json_path,
-                      **extra)
+        bench_mod.run(sizes=_parse_sizes(sizes), propagation=propagation, hydraulic=hydraulic, two_hf=two_hf,
+                      json_path=json_path, **extra)
     except (NotImplementedError, RuntimeError) as exc:
         _fail(exc, 2)
 

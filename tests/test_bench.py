@@ -81,20 +81,24 @@ def test_cold_jit_timer_uses_a_fresh_cache_and_cleans_up():
 
 
 def test_step_benchmark_reports_phases_per_step(monkeypatch, tmp_path):
-    """``bench --propagation --hydraulic`` machinery on 2-step panel and one-wing KGD
-    runs (the real benchmark runs them to the end at two mesh sizes): every phase is
-    timed, and the Newton time is its assembly, residual and linear solves."""
+    """``bench --propagation --hydraulic --two-hf`` machinery on 2-step panel, one-wing
+    KGD and two-HF runs (the real benchmark runs them to the end at two mesh sizes):
+    every phase is timed, and the Newton time is its assembly, residual and linear
+    solves."""
     real = bench._step_case
 
     def short(kind, refine):
         case = real(kind, 1)
+        if kind == "two_hf":  # 0.1 m cells in the box: the same forms, a third of the cells
+            params = case.mesh.params | {"refine": [r | {"h": 0.1} for r in case.mesh.params["refine"]]}
+            case = case.model_copy(update={"mesh": case.mesh.model_copy(update={"params": params})})
         return case.model_copy(update={"propagation": case.propagation.model_copy(update={"max_steps": 2}),
                                        "output": case.output.model_copy(update={"xdmf": False, "figure": False})})
 
     monkeypatch.setattr(bench, "_step_case", short)
-    doc = bench.run(propagation=True, hydraulic=True, json_path=tmp_path / "steps.json", quiet=True)
-    assert [(r["kind"], r["refine"]) for r in doc["runs"]] == [("propagation", 1), ("propagation", 2),
-                                                                ("hydraulic", 1), ("hydraulic", 2)]
+    doc = bench.run(propagation=True, hydraulic=True, two_hf=True, json_path=tmp_path / "steps.json", quiet=True)
+    assert [(r["kind"], r["refine"]) for r in doc["runs"]] == [(k, i) for k in ("propagation", "hydraulic", "two_hf")
+                                                                for i in (1, 2)]
     for r in doc["runs"]:
         assert r["steps"] == 2 and r["solves"] == 3
         for k in ("per_step_s", "rebuild_per_step_s", "Newton_per_step_s", "assembly+PtAP_per_step_s",
@@ -105,6 +109,6 @@ def test_step_benchmark_reports_phases_per_step(monkeypatch, tmp_path):
         # solve); the summary's phase times are rounded to 1e-4 s
         inner, rounding = r["residual_per_step_s"] + r["solve_per_step_s"], 3e-4 / r["solves"]
         assert inner - rounding <= r["Newton_per_step_s"] <= inner + r["assembly+PtAP_per_step_s"] + rounding
-    hyd = [r for r in doc["runs"] if r["kind"] == "hydraulic"]
+    hyd = [r for r in doc["runs"] if r["kind"] != "propagation"]
     assert all(r["dt_search_solves"] >= 3 and r["newton_per_step"] >= 1 for r in hyd)
     assert all(r["dt_search_per_step_s"] > r["Newton_per_step_s"] / 2 for r in hyd)

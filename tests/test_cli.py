@@ -170,7 +170,7 @@ def test_bench_passes_the_options(monkeypatch, tmp_path):
     result = runner.invoke(app, ["bench", "--sizes", "100,200", "--hydraulic",
                                  "--json", str(tmp_path / "b.json")])
     assert result.exit_code == 0, result.output
-    assert calls == [{"sizes": [100, 200], "propagation": False, "hydraulic": True,
+    assert calls == [{"sizes": [100, 200], "propagation": False, "hydraulic": True, "two_hf": False,
                       "json_path": tmp_path / "b.json"}]
     assert runner.invoke(app, ["bench", "--sizes", "a,b"]).exit_code == 2
 
