@@ -9,6 +9,9 @@ For a crack grown from an initial segment, per growing wing (an end that moved):
 - ``max_deflection``: the largest distance of the wing's path from the line of the initial
   crack (m), signed (+ to the left of the initial direction of growth);
 - ``tortuosity``: path length / distance between its ends (1 for a straight path);
+- ``max_kink_deg``: the largest turn (°) between consecutive segments of the wing's path,
+  the first against the initial direction (the kinks the path kept, after any
+  local-symmetry correction);
 - per cavity: ``closest``: the smallest distance from the path to the cavity wall (m, 0 if
   it entered), ``side``: ``"penetrated"``, ``"above"`` or ``"below"`` (where the wing passed
   the cavity's centre, relative to the initial line and its direction: "above" is the side
@@ -62,8 +65,11 @@ def wing_metrics(path: np.ndarray, origin: np.ndarray, direction: np.ndarray, ca
     i = int(np.argmax(np.abs(lateral))) if len(lateral) else 0
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
     chord = float(np.linalg.norm(path[-1] - path[0])) if len(path) > 1 else 0.0
+    d = np.vstack([direction[None], np.diff(path, axis=0)[seg > 0]])
+    turns = np.arctan2(d[:-1, 0] * d[1:, 1] - d[:-1, 1] * d[1:, 0], np.einsum("ij,ij->i", d[:-1], d[1:]))
     out = {"max_deflection": float(lateral[i]) if len(lateral) else 0.0,
            "length": float(seg.sum()), "tortuosity": float(seg.sum() / chord) if chord > 0 else 1.0,
+           "max_kink_deg": float(np.degrees(np.abs(turns).max())) if len(turns) else 0.0,
            "cavities": []}
     for cav in cavities:
         out["cavities"].append(_pass(path, cav, origin, direction, normal, along))

@@ -135,8 +135,9 @@ def _row(vertex, wings, mesh, ratio, s, rows, tips, y_line, wall) -> dict:
     for k, e in errs.items():
         row[f"err_{k}"] = float(np.max(np.abs(e[late])))
     row["balance"] = max(abs(r["balance_error"]) for r in rows)
-    grown = [r for r in tips if r["advance"] and r["advance"] > 0]
-    row["max_kink_deg"] = max((abs(r["kink_deg"]) for r in grown), default=0.0)
+    # the kinks the paths kept (a kink overshot is turned back by the local symmetry)
+    row["max_kink_deg"] = max((w["max_kink_deg"] for c in (s.get("path_metrics") or {}).values() for w in c.values()),
+                              default=0.0)
     row["max_offset_m"] = max((abs(r["y"] - y_line) for r in tips), default=0.0)
     dt = np.array([r["dt"] for r in rows])
     row["max_dt_ratio"] = float(np.max(dt[1:] / dt[:-1])) if len(dt) > 1 else 1.0

@@ -127,7 +127,7 @@ def grow(geo, tip, q: np.ndarray, event: str, cavity: int, h: float = 0.0) -> No
 # -- the tip advance of a step (every kind of run) ------------------------------------
 
 ADVANCE_TOL = 1e-2  # tips within 1 % of the critical one advance together
-LOCAL_SYMMETRY = 0.1  # |K_II|/|K_I| after a kink above which a K_II of flipped sign is corrected
+LOCAL_SYMMETRY = 0.1  # |K_II|/|K_I| of flipped sign after a kink above which it is corrected (``local_symmetry``)
 
 
 def critical_tips(ratio: np.ndarray, can_grow: np.ndarray, tol: float = ADVANCE_TOL) -> np.ndarray:
@@ -222,14 +222,22 @@ def advance_tips(geo, tips, sifs: list[dict], lengths: np.ndarray, obs: Obstacle
 
 def local_symmetry(geo, tips, sifs: list[dict], kinks: dict, obs: Obstacles, tip_h) -> int:
     """The principle of local symmetry over a finite increment: a tip whose K_II
-    changed sign after its last kink α (and is still above ``LOCAL_SYMMETRY`` K_I)
-    overshot the curving path (a tip shut after its advance too: in a fluid-driven step
-    the fluid has not filled the new segment yet, and the shear of a deviatoric in-situ
+    changed sign after its last kink α overshot the curving path. Corrected are the
+    overshoots that do not die out under Eq. (18) alone: a K_II of flipped sign above
+    ``LOCAL_SYMMETRY`` K_I (a tip shut after its advance too: in a fluid-driven step the
+    fluid has not filled the new segment yet, and the shear of a deviatoric in-situ
     stress on a segment that turned too far gives a K_II of opposite sign, several times
-    K_IC, at any K_I). K_II varies about linearly with the kink angle, from
-    K_II,prev at α = 0 (the straight continuation sees about the same field) to
-    K_II at α, so K_II = 0 at α* = α K_II,prev/(K_II,prev − K_II): the last segment is
-    turned to α* about its start (same length). ``kinks``: the ``advance_tips`` of the
+    K_IC, at any K_I), or one at least as large as the K_II before the kink, which would
+    grow into a zigzag (a KGD in the viscosity vertex zigzagged about its line of
+    symmetry, its kinks growing ×1.5 a step from 0.1° to 3°: the K_II computed just after
+    a kink one element long is ~1.5× the Cotterell–Rice k_II = K_I α/2). A smaller
+    overshoot (e.g. after the first kink of a mixed-mode crack) decays at the next kink
+    as the paper's scheme has it.
+
+    K_II varies about linearly with the kink angle, from K_II,prev at α = 0 (the
+    straight continuation sees about the same field) to K_II at α, so K_II = 0 at
+    α* = α K_II,prev/(K_II,prev − K_II): the last segment is turned to α* about its
+    start (same length; in the zigzag α* = α/2.5). ``kinks``: the ``advance_tips`` of the
     last step; only active tips turn. Returns the number of tips turned (the step is then
     solved again)."""
     moved = 0
@@ -238,7 +246,7 @@ def local_symmetry(geo, tips, sifs: list[dict], kinks: dict, obs: Obstacles, tip
         # a tip that stopped (arrested at an obstacle, propped) keeps its path
         if k is None or geo.cracks[tip.crack].state[0 if tip.end == 0 else 1] != "active":
             continue
-        if s["KII"] * k.KII >= 0 or abs(s["KII"]) <= LOCAL_SYMMETRY * abs(s["KI"]):
+        if s["KII"] * k.KII >= 0 or abs(s["KII"]) < min(LOCAL_SYMMETRY * abs(s["KI"]), abs(k.KII)):
             continue
         a_star = k.alpha * k.KII / (k.KII - s["KII"])
         q, event, _ = advance(k.start, k.direction, a_star, k.length, obs, 0.1 * tip_h[t])
