@@ -230,3 +230,32 @@ def test_restart_reproduces_a_hydraulic_run_exactly(tmp_path, control, C_L):
     if C_L > 0:
         last = io.read_table(out / "pressure.csv")[-1]
         assert last["leaked"] > 1e-3 * last["injected"]  # the restart carried a leak-off history that matters
+
+
+def test_two_cracks_from_one_wellbore_are_one_fluid_network(tmp_path):
+    """Two HFs that start inside one meshed wellbore share its lumped pressure dof: one
+    fluid network over both cracks (``FluidNetwork.components``). One injection point on
+    crack 0 feeds both; what is injected is stored in the two, to round-off, at every
+    step; as crack 0 grows (it is the critical one), the common pressure falls and fluid
+    flows back out of crack 1 through the wellbore into crack 0."""
+    case = parse_case({
+        "case": {"name": "two_from_one_hole", "kind": "hydraulic"},
+        "mesh": {"generator": "plate_with_hole", "params": {
+            "width": 8.0, "height": 8.0, "h": 0.5, "hole_radius": 0.1,
+            "refine": [{"segment": [[0.0, 0.0], [1.0, 0.0]], "h": 0.05, "width": 0.5},
+                       {"segment": [[0.0, 0.0], [-0.5, 0.866]], "h": 0.05, "width": 0.5}]}},
+        "material": {"E_GPa": 30.0, "nu": 0.2, "K_IC_MPa_sqrtm": 2.0},
+        "insitu": {"sigma_H_MPa": 4.0, "sigma_h_MPa": 4.0},
+        "bc": [{"type": "point_fixed", "point": [-4.0, -4.0]}, {"type": "point_roller_y", "point": [4.0, -4.0]}],
+        "crack": [{"points": [[0.03, 0.0], [0.4, 0.0]]}, {"points": [[-0.015, 0.026], [-0.2, 0.3464]]}],
+        "fluid": {"mu": 1e-5, "Q_inj": 1e-4, "injection_point": [0.05, 0.0]},
+        "propagation": {"increment": 0.1, "max_steps": 2},
+        "output": {"xdmf": False, "figure": False},
+    })
+    s = driver.run_case(case, tmp_path, progress=False)
+    assert s["status"] == "completed" and s["max_volume_balance_error"] < 1e-8
+    rows = io.read_table(tmp_path / "pressure.csv")
+    for r in rows:
+        assert r["stored_0"] + r["stored_1"] == pytest.approx(r["injected"], rel=1e-10)
+        assert r["stored_1"] > 0.25 * r["injected"]  # fed through the wellbore only
+    assert rows[-1]["stored_0"] > rows[0]["stored_0"] and rows[-1]["stored_1"] < rows[0]["stored_1"]
