@@ -303,6 +303,7 @@ def collect(study: Study, out: Path, summaries: list[dict]) -> None:
                 key = f"{crack.replace(' ', '')}_{wing}"
                 row[f"{key}_max_deflection_m"] = m["max_deflection"]
                 row[f"{key}_tortuosity"] = m["tortuosity"]
+                row[f"{key}_max_kink_deg"] = m.get("max_kink_deg")  # None: a run summarised before it existed
                 for j, c in enumerate(m["cavities"]):
                     row[f"{key}_cavity{j}_closest_m"] = c["closest"]
                     row[f"{key}_cavity{j}_side"] = c["side"]
