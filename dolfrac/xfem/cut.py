@@ -375,6 +375,11 @@ class SubCells:
     parent: np.ndarray
 
 
+def repeated_vertex(cells: np.ndarray) -> np.ndarray:
+    """Whether each triangle (n, 3 vertex indices) names a vertex twice (no area)."""
+    return (cells[:, 0] == cells[:, 1]) | (cells[:, 1] == cells[:, 2]) | (cells[:, 0] == cells[:, 2])
+
+
 def build_subcells(cells_x: np.ndarray, region: np.ndarray, cls: CellClassification,
                    cracks: list[Crack], cavities: list[Cavity], tips: list, opts: CutOptions,
                    cache: CavityCache | None = None, splits=()) -> SubCells:
@@ -430,7 +435,7 @@ def build_subcells(cells_x: np.ndarray, region: np.ndarray, cls: CellClassificat
     # a sliver whose vertices merged (a crack within the tolerance of a node or an edge)
     # has no area: it is dropped, and the vertices only it used with it
     # (``dolfinx.mesh.create_mesh`` does not check for repeated vertices: they corrupt the heap)
-    keep = (cells[:, 0] != cells[:, 1]) & (cells[:, 1] != cells[:, 2]) & (cells[:, 0] != cells[:, 2])
+    keep = ~repeated_vertex(cells)
     if not keep.all():
         used, cells = np.unique(cells[keep], return_inverse=True)
         x, cells, parent = x[used], cells.reshape(-1, 3).astype(np.int64), parent[keep]

@@ -5,8 +5,8 @@ enriched space).
 Fluid nodes sit where each HF crosses the edges of the background mesh, at its
 polyline vertices, tips and injection point (paper Fig. 3): exactly the vertices of
 the HF crack facets of the cut mesh. They are numbered by arc length s along each
-crack; the pressure is P1 in s. Each fluid dof is owned by the lowest rank whose crack
-facets use it, the other ranks that use it hold it as a ghost: the fluid unknowns are
+crack; the pressure is P1 in s. Each fluid dof is owned by the rank that owns its crack
+vertex, the other ranks whose facets use it hold it as a ghost: the fluid unknowns are
 spread over the ranks as the crack is.
 
 The cut-mesh field space carries the pressure as one extra scalar component whose
@@ -100,11 +100,9 @@ class FluidNetwork:
         for r, u in enumerate(comm.allgather(carried)):
             self.owner[u] = np.minimum(self.owner[u], r)
         self.owner[self.owner == comm.size] = 0
-        counts = np.bincount(self.owner, minlength=comm.size)
-        order = np.argsort(self.owner, kind="stable")
         self.column = np.empty(n, dtype=np.int64)
-        self.column[order] = np.arange(n)
-        owned = order[np.cumsum(np.concatenate([[0], counts]))[comm.rank]:][: counts[comm.rank]]
+        self.column[np.argsort(self.owner, kind="stable")] = np.arange(n)
+        owned = np.nonzero(self.owner == comm.rank)[0]
         ghosts = np.setdiff1d(used, owned)
         self.imap = common.IndexMap(comm, len(owned), self.column[ghosts], self.owner[ghosts].astype(np.int32), 8411)
         self.local = -np.ones(n, dtype=np.int64)

@@ -69,7 +69,7 @@ def _check_subcells(sub) -> None:
         bad.append(f"vertex indices in [{c.min()}, {c.max()}] for {len(x)} vertices")
     if not np.all(np.isfinite(x)):
         bad.append(f"{int(np.sum(~np.isfinite(x).all(axis=1)))} vertices with non-finite coordinates")
-    if c.size and np.any((c[:, 0] == c[:, 1]) | (c[:, 1] == c[:, 2]) | (c[:, 0] == c[:, 2])):
+    if c.size and np.any(cut.repeated_vertex(c)):
         bad.append("cells with a repeated vertex")
     if bad:
         raise RuntimeError("cut sub-cells are invalid (" + "; ".join(bad) + "): the integration mesh "
