@@ -853,12 +853,15 @@ class Cavity(_Section):
 
 class Fluid(_Section):
     """``[fluid]``: Newtonian fluid and Carter leak-off; ``Q_inj`` (at
-    ``injection_point``) is the shorthand of one constant-rate ``[[injection]]``."""
+    ``injection_point``) is the shorthand of one constant-rate ``[[injection]]``;
+    ``fill_natural_fractures``: the fluid of an HF arrested on an NF enters the NF once
+    its pressure exceeds the NF's normal stress (off: the paper's setting)."""
 
     mu: Positive
     Q_inj: Positive | None = None
     C_L: NonNegative = 0.0
     injection_point: Point | None = None
+    fill_natural_fractures: StrictBool = False
 
 
 def _midpoint(points) -> tuple[float, float]:
@@ -1700,6 +1703,8 @@ def _state_crack_issues(case: Case, k: int, crack) -> list:
             issues.append((loc + (key,), f"must be true or false (got {_show(crack[key])})"))
     staged = case.kind == "hydraulic" and any(st.crack == k for st in case.stage)
     kinds = (case.crack[k].kind, "PF") if staged else (case.crack[k].kind,)  # a stage's fracture is propped
+    if case.kind == "hydraulic" and case.fluid.fill_natural_fractures and case.crack[k].kind == "NF":
+        kinds += ("HF",)  # the fluid entered it
     if crack["kind"] not in kinds:
         issues.append((loc + ("kind",), f"must be {' or '.join(map(repr, kinds))}, the kind of crack[{k}] "
                                         f"of the case{' (PF once its stage is propped)' if staged else ''} "

@@ -140,6 +140,25 @@ def sneddon(h: float = 0.04) -> Iterator[dict]:
         yield _row("sneddon", f"K_I {side} tip", s["KI"], analytic.sneddon_KI(p, a), 0.015, t0)
 
 
+def t_stress(h: float = 0.05) -> Iterator[dict]:
+    """The constant term of the near-tip field (``forms.sif``: T = σ⁰₁₁ − σ⁰₂₂, the
+    remote stress of the crossing criterion): crack 2a = 2 m along x, in-situ σH = 3 MPa
+    along it and σh = 1 MPa across it on every side of a 40 m square, face pressure p.
+    T = σh − σH whatever p: exactly (the stress is uniform) at p = σh; at p = 5 MPa up to
+    the plate's finite size (the net pressure's own T ~ (a/L)² p_net)."""
+    t0 = time.perf_counter()
+    sH, sh, L = 3e6, 1e6, 40.0
+    md = meshing.build("plate", width=L, height=L, h=1.0,
+                       refine=[{"box": [-2.0, -1.0, 2.0, 1.0], "h": h, "width": 2.0}])
+    for p, tol in ((sh, 1e-3), (5e6, 0.01)):
+        loads = Loads(insitu=-np.diag([sH, sh]), insitu_boundaries=(LEFT, RIGHT, BOTTOM, TOP), pressures={0: p})
+        model, st = _solve(md, [Crack([[-1.0, 0.0], [1.0, 0.0]])], loads=loads,
+                           constraints=[Constraint((0, 1), point=(-L / 2, -L / 2)), Constraint((1,), point=(L / 2, -L / 2))])
+        for s in model.sifs(st):
+            side = "left" if s["end"] == 0 else "right"
+            yield _row("t-stress", f"T, p = {p / 1e6:g} MPa, {side} tip", s["T"], sh - sH, tol, t0)
+
+
 def propped(h: float = 0.04, S: float = 5e6) -> Iterator[dict]:
     """The pack of a propped fracture (``forms.proppant``) on the Sneddon crack: the
     opening w_o under p0 = 10 MPa gives w_p = w_o·c/η; under a far-field compression S
@@ -565,7 +584,7 @@ def renshaw_pollard() -> Iterator[dict]:
 
 
 PROBLEMS: dict[str, Callable[..., Iterator[dict]]] = {
-    "griffith": griffith, "edge": edge, "inclined": inclined, "sneddon": sneddon,
+    "griffith": griffith, "edge": edge, "inclined": inclined, "sneddon": sneddon, "t-stress": t_stress,
     "kirsch": kirsch, "inglis": inglis, "kink": kink, "kgd-k": kgd_k, "kgd-m": kgd_m, "volume": volume,
     "friction": friction, "stick": stick, "closed": closed, "propped": propped,
     "t-junction": t_junction, "x-junction": x_junction, "renshaw-pollard": renshaw_pollard,

@@ -12,7 +12,11 @@ from dolfrac.case import parse_case
 
 
 def _kgd_case(name, **solver):
-    return parse_case({
+    return parse_case(_kgd_dict(name, **solver))
+
+
+def _kgd_dict(name, **solver):
+    return {
         "case": {"name": name, "kind": "hydraulic"},
         "mesh": {"generator": "plate", "params": {
             "width": 20.0, "height": 20.0, "h": 0.25,
@@ -24,7 +28,7 @@ def _kgd_case(name, **solver):
         "fluid": {"mu": 1e-5, "Q_inj": 1e-4, "injection_point": [0.0, 0.0]},
         "propagation": {"increment": 0.1, "max_steps": 2},
         "solver": {"petsc_options": solver},
-    })
+    }
 
 
 def test_kgd_case_runs_with_exact_volume_balance(tmp_path):
@@ -259,3 +263,48 @@ def test_two_cracks_from_one_wellbore_are_one_fluid_network(tmp_path):
         assert r["stored_0"] + r["stored_1"] == pytest.approx(r["injected"], rel=1e-10)
         assert r["stored_1"] > 0.25 * r["injected"]  # fed through the wellbore only
     assert rows[-1]["stored_0"] > rows[0]["stored_0"] and rows[-1]["stored_1"] < rows[0]["stored_1"]
+
+
+def test_fluid_enters_a_natural_fracture_that_arrests_the_hf(tmp_path):
+    """``[fluid] fill_natural_fractures``: the right tip of a KGD (σH = 2, σh = 1 MPa) is
+    arrested by an orthogonal NF (φ_f = 5°: μ < μ_c) in step 0; its pressure then exceeds
+    the NF's mean normal stress and the fluid enters the NF: one fluid network over both
+    cracks (the pressure dofs joined at the junction), the NF's tips active, the volume
+    balance exact, its leak-off counted from the time it filled; a restart from a later
+    step writes the same rows."""
+    import shutil
+
+    import numpy as np
+
+    case = parse_case({**_kgd_dict("kgd_fill"),
+                       "insitu": {"sigma_H": 2e6, "sigma_h": 1e6},
+                       "crack": [{"points": [[-0.5, 0.0], [0.5, 0.0]]},
+                                 {"kind": "NF", "points": [[0.55, -0.3], [0.55, 0.3]], "phi_f_deg": 5.0,
+                                  "kN": 1e13, "kT": 1e13}],
+                       "fluid": {"mu": 1e-5, "Q_inj": 1e-4, "injection_point": [0.0, 0.0], "C_L": 1e-5,
+                                 "fill_natural_fractures": True},
+                       "propagation": {"increment": 0.1, "max_steps": 3},
+                       "output": {"xdmf": False, "figure": False}})
+    out, again = tmp_path / "run", tmp_path / "again"
+    s = driver.run_case(case, out, progress=False)
+    assert s["status"] == "completed"
+    (d,) = s["junctions"]["decisions"]
+    assert (d["step"], d["decision"]) == (0, "arrest")
+    (f,) = s["natural_fractures_filled"]
+    assert (f["step"], f["nf"], f["hf"]) == (0, 1, 0) and f["p"] > f["sigma_N"] > 0
+    states = {(t["crack"], t["end"]): t["state"] for t in s["tips"]}
+    assert states[(0, 1)] == "arrested" and states[(1, 0)] == states[(1, 1)] == "active"
+    rows = io.read_table(out / "pressure.csv")
+    last = rows[-1]
+    print(f"\nσH = {d['sigma_H']:.4g}, σh = {d['sigma_h']:.4g} Pa, μ_c = {d['mu_c']:.4f}; filled at t = {f['t']:.4g} s "
+          f"(p = {f['p']:.4g} > σ_N = {f['sigma_N']:.4g} Pa); balance ≤ {max(r['balance_error'] for r in rows):.2e}, "
+          f"NF stored {last['stored_1']:.4g}, leaked {last['leaked_1']:.4g} m²")
+    assert max(r["balance_error"] for r in rows) <= 1e-8
+    assert last["stored_1"] > 0 and last["leaked_1"] > 0
+    # leak-off from the fill time t_f on (Carter, both faces, the whole NF): not from t = 0
+    bound = 4 * 1e-5 * np.sqrt(last["t"] - f["t"]) * 0.6
+    assert last["leaked_1"] <= bound * (1 + 1e-9)
+    shutil.copytree(out, again)
+    driver.run_case(case, again, restart=again / "steps" / "state_0002.json", progress=False)
+    for name in ("tips.csv", "pressure.csv"):
+        assert (again / name).read_text() == (out / name).read_text(), name

@@ -12,7 +12,7 @@ import pytest
 
 from dolfrac import analytic, verification
 from dolfrac.propagation import advance as adv
-from dolfrac.propagation.crossing import decide, tip_stress
+from dolfrac.propagation.crossing import critical_friction, decide
 from dolfrac.xfem.geometry import Crack, Geometry, crack_junctions
 
 T_CRACKS, X_CRACKS = verification.JUNCTION_CRACKS["t-junction"], verification.JUNCTION_CRACKS["x-junction"]
@@ -80,19 +80,28 @@ def test_junctions_found():
 
 # ------------------------------------------------------------------ crossing decision
 def test_remote_stress_and_critical_friction():
-    """With the solution's stress = in-situ + the tip's K field at the intersection, the
-    decision recovers the in-situ σH, σh (the K field removed) and μ_c of an orthogonal
-    NF is R&P's 1/(3R − 1), R = σH/(T0 + σh); just below it arrest, just above cross."""
+    """The remote stress is the constant term of the tip's near field, (T − p, −p) in the
+    tip frame, scaled by the load factor: for a pressurised crack under σH along it and σh
+    across it (T = σh − σH) with p = σh, the in-situ σH, σh; μ_c of an orthogonal NF is
+    then R&P's 1/(3R − 1), R = σH/(T0 + σh); just below it arrest, just above cross. The
+    recovered stress at x is recorded, not used."""
     tip = Geometry([Crack([(-1.0, 0.0), (0.0, 0.0)], tip_start=False)]).tips()[0]
-    x, KI, lam = np.array([0.1, 0.0]), 2e6, 0.5
-    sig = np.diag([-6e6, -2e6]) + tip_stress(lam * KI, 0.0, 0.1, 0.0)
-    sig = sig / lam  # the solution at load factor 1
+    x, lam = np.array([0.1, 0.0]), 0.5
+    T, p = (2e6 - 6e6) / lam, 2e6 / lam  # at load factor 1
+    sig = np.array([[1.0, 2.0], [2.0, 3.0]])
     mu_c = analytic.renshaw_pollard_critical_friction(6e6, 2e6, 0.5e6)
     for mu, expected in ((0.95 * mu_c, "arrest"), (1.05 * mu_c, "cross")):
-        d = decide(0, tip, x, tip.direction, 1, np.array([0.0, 1.0]), sig, KI, 0.0, lam, mu, 0.0, 0.5e6)
+        d = decide(0, tip, x, tip.direction, 1, np.array([0.0, 1.0]), sig, T, p, lam, mu, 0.0, 0.5e6)
         assert (d.sigma_H, d.sigma_h, d.sigma_n, d.tau) == pytest.approx((6e6, 2e6, -6e6, 0.0), abs=1e-3)
+        assert (d.T, d.p_tip, d.sigma_n_solution, d.tau_solution) == pytest.approx((-4e6, 2e6, 0.5, -1.0))
         assert d.beta_deg == pytest.approx(90.0) and d.mu_c == pytest.approx(mu_c, rel=1e-5)
         assert d.decision == expected
+    # a tip running at 30° to the next segment: σ_r rotates with the tip frame
+    tip30 = Geometry([Crack([(-np.cos(np.pi / 6), -0.5), (0.0, 0.0)], tip_start=False)]).tips()[0]
+    d = decide(0, tip30, x, np.array([1.0, 0.0]), 1, np.array([0.0, 1.0]), sig, T, p, lam, 0.5, 0.0, 0.0)
+    c, s = np.cos(np.pi / 6), np.sin(np.pi / 6)
+    assert (d.sigma_H, d.sigma_h, d.shear_hf) == pytest.approx((6e6 * c * c + 2e6 * s * s, 6e6 * s * s + 2e6 * c * c,
+                                                                 -4e6 * s * c), rel=1e-9)
 
 
 def test_crossing_places_the_tip_past_the_nf():
@@ -117,10 +126,11 @@ def test_crossing_places_the_tip_past_the_nf():
             assert [(x.kind, x.main, x.branch) for x in j] == [("T", 1, 0)]
 
 
-# μ_c of the run below, as measured (the NF stresses are those of the step-0 solution,
-# identical for both frictions: the NF sticks): the non-singular stress ahead of the
-# pressurised HF adds about λp to both σH and σh, so μ_c is far above the in-situ 0.125.
-MU_C_RUN = 0.3653
+# μ_c of the run below, as measured (the NF sticks: the same for both frictions). The
+# remote stress is that of the tip, (T − p, −p) at λ: the plate (point supports only)
+# bends, T = −12.3 MPa at load factor 1 against σh − σH = −2 MPa of a crack in an infinite
+# body, so μ_c is below the in-situ 1/(3R − 1) = 0.125.
+MU_C_RUN = 0.1085
 
 
 def _rp_case(phi_deg):
@@ -154,8 +164,10 @@ def test_hf_meets_an_orthogonal_nf(tmp_path, ratio, decision):
           f"τ = {d['tau']:.4g} Pa, σH = {d['sigma_H']:.4g}, σh = {d['sigma_h']:.4g}): {d['decision']}")
     assert d["decision"] == decision and d["mu_c"] == pytest.approx(MU_C_RUN, rel=0.02)
     assert d["beta_deg"] == pytest.approx(90.0, abs=0.5)
-    assert d["mu_c"] == pytest.approx(analytic.renshaw_pollard_critical_friction(d["sigma_H"], d["sigma_h"], 0.0),
-                                      rel=2e-3)  # β = 90.08°: the path is straight to 1e-3
+    # the recorded μ_c is the criterion's at the recorded β (89.89°: the first segment kinks by
+    # 0.11°; at R = σH/σh = 3.4 that moves μ_c 1.4 % off the orthogonal 1/(3R − 1))
+    assert d["mu_c"] == pytest.approx(critical_friction(d["sigma_H"], d["sigma_h"], np.radians(d["beta_deg"]), 0.0, 0.0),
+                                      rel=1e-6)
     rows = io.read_table(tmp_path / "junctions.csv")
     assert [r["decision"] for r in rows] == [decision]
     (final,) = summary["junctions"]["final"]
@@ -198,3 +210,20 @@ def test_t_junction_from_a_case_file(tmp_path):
     assert got.keys() == ref.keys()
     for k, K in ref.items():
         assert got[k] == pytest.approx(K, rel=0.05)
+
+
+def test_hf_meets_another_hf(tmp_path):
+    """An HF tip that reaches another (pressurised, fluid-filled) HF is arrested on it: a
+    fracture full of fluid has no shear strength (μ = c_f = 0 in the criterion), so the
+    tip ends there (a T-junction), the decision recorded as for an NF."""
+    from dolfrac import driver
+    from dolfrac.case import parse_case
+
+    case = _rp_case(30.0)
+    case["crack"][1] = {"points": [[0.0, -0.5], [0.0, 0.5]], "pressure": 1e6}
+    summary = driver.run_case(parse_case(case), tmp_path, progress=False)
+    first = summary["junctions"]["decisions"][0]
+    assert (first["crack"], first["nf"], first["mu"], first["decision"]) == (0, 1, 0.0, "arrest")
+    assert {(t["crack"], t["end"]): t["state"] for t in summary["tips"]}[(0, 1)] == "arrested"
+    assert {"kind": "T", "main": 1, "branch": 0, "point": [0.0, pytest.approx(0.0, abs=1e-3)]} in \
+        summary["junctions"]["final"]

@@ -63,6 +63,7 @@ def test_quantities_cover_the_documented_table(verification_rows):
         "edge": ["K_I"],
         "inclined": ["K_I β=30°", "K_II β=30°", "kink angle β=30°", "K_I β=45°", "K_II β=45°", "kink angle β=45°"],
         "sneddon": ["w(0)", "volume", "K_I left tip", "K_I right tip"],
+        "t-stress": ["T, p = 1 MPa, left tip", "T, p = 5 MPa, right tip"],
         "kirsch": [f"σθ(1.05a, {t}°) λ={lam}" for lam in ("0.2", "0.8", "0.9") for t in (0, 45, 90)],
         "inglis": ["tension normal to the long axis", "tension along the long axis"],
         "kink": ["pure mode II", "β=30°", "β=45°"],

@@ -69,7 +69,7 @@ class Recorder:
         Ke = prop.equivalent_sif(KI, KII, alpha) if len(s.sifs) else np.empty(0)
         for t, (tip, r) in enumerate(zip(s.es.tips, s.sifs)):
             row = {"step": s.step, "tip": t, "crack": tip.crack, "end": tip.end, "x": tip.position[0],
-                   "y": tip.position[1], "KI": r["KI"], "KII": r["KII"], "Ke": Ke[t],
+                   "y": tip.position[1], "KI": r["KI"], "KII": r["KII"], "T": r["T"], "Ke": Ke[t],
                    "kink_deg": np.degrees(alpha[t]), "sif_spread": r["spread"], **st.tip_columns(s, t)}
             row["state"] = geo.cracks[tip.crack].state[0 if tip.end == 0 else 1]
             row["advance"] = float(lengths[t])
@@ -183,7 +183,7 @@ def loop(setup: Setup, strategy, recorder: Recorder, timer: Timer | None = None,
         kinks = adv.advance_tips(geo, s.es.tips, s.sifs, lengths, setup.obstacles, s.es.tip_h, bg=setup.model.bg,
                                  cross=_crossing(setup, s, recorder))
         timer.add("advance", time.perf_counter() - t0)
-        strategy.carry(s)
+        strategy.carry(s, geo)
         s.destroy()
         step += 1
         recorder.save_state(step, kinks, corrections)
@@ -191,8 +191,11 @@ def loop(setup: Setup, strategy, recorder: Recorder, timer: Timer | None = None,
 
 def _crossing(setup: Setup, s: Solved, recorder: Recorder):
     """The crossing decision of the tips of solved step ``s`` (``advance.advance_tips``'s
-    ``cross``): extended Renshaw–Pollard with the stress of ``s`` at the intersection
-    (``propagation.crossing.decide``; the NF's φ_f and c_f, the rock's T0), recorded.
+    ``cross``): extended Renshaw–Pollard with the remote stress of the tip in ``s`` (its T
+    and face pressure; ``propagation.crossing.decide``; the φ_f and c_f of the crack it
+    meets: an NF's, a propped fracture's HF contact law, none for a fluid-filled HF, which
+    always arrests it; the rock's T0), recorded with the stress of ``s`` at the
+    intersection.
     A junction more acute than ``MIN_JUNCTION_DEG`` ends the run (RunError saying where).
     Collective: every rank takes the same decision (the stress samples of all ranks)."""
     from dolfrac.models.elastic import cell_stresses, stress_at
@@ -205,10 +208,14 @@ def _crossing(setup: Setup, s: Solved, recorder: Recorder):
     def cross(t: int, x: np.ndarray, d: np.ndarray, k: int) -> bool:
         samples = tuple(np.concatenate(s.es.comm.allgather(a)) for a in cell_stresses(model, s.state))
         sigma = stress_at(model, s.state, x[None], samples)[0]
-        law = model.contact.nf[k]
+        other = setup.geometry.cracks[k]
         tip, sif = s.es.tips[t], s.sifs[t]
-        dec = decide(s.step, tip, x, d, k, segment_direction(setup.geometry.cracks[k], x), sigma,
-                     sif["KI"], sif["KII"], lam if np.isfinite(lam) else 1.0, float(np.tan(law.phi_f)), law.c_f,
+        # a natural fracture's law, a propped fracture's HF contact law; a fluid-filled HF
+        # (or frictionless closed faces) has no shear strength: the tip is arrested
+        law = model.contact.nf.get(k, model.contact.hf) if other.kind != "HF" else None
+        mu, c_f = (float(np.tan(law.phi_f)), law.c_f) if law is not None else (0.0, 0.0)
+        dec = decide(s.step, tip, x, d, k, segment_direction(other, x), sigma, sif["T"],
+                     model.face_pressure(s.state, tip), lam if np.isfinite(lam) else 1.0, mu, c_f,
                      setup.tensile_strength)
         recorder.decision(dec)
         angle = 90.0 - abs(dec.beta_deg - 90.0)

@@ -195,7 +195,8 @@ def hydraulic_model(case, setup: Setup):
                                                                    growth=p.dt_growth),
                               penalty=c.hf.kN, hf_contact=c.hf, nf_contact=c.nf, proppant=proppant,
                               residual_aperture=case.numerics.residual_aperture,
-                              stabilization=case.numerics.stabilization)
+                              stabilization=case.numerics.stabilization,
+                              fill_natural_fractures=f.fill_natural_fractures)
 
     hm = make("lefm")
     if p.tip_asymptote == "auto":

@@ -153,7 +153,7 @@ class LoadControlled:
     def accept(self, s: Solved) -> None:
         pass
 
-    def carry(self, s: Solved) -> None:
+    def carry(self, s: Solved, geo) -> None:
         pass
 
     def time(self, s: Solved) -> float:
@@ -217,6 +217,7 @@ class FluidDriven:
         self.dt_last = 0.0
         self.totals = {"solves": 0, "iterations": 0, "failures": 0}
         self.timings: dict[str, float] = {}
+        self.filled: list[dict] = []  # the natural fractures the fluid entered (``_fill``)
 
     def _bounds(self):
         from dolfrac.models.injection import next_break
@@ -287,9 +288,33 @@ class FluidDriven:
         out = self.hm.advances(s.record, s.can_grow, self.increment)
         return np.where([t.crack in self.pending for t in s.es.tips], 0.0, out)
 
-    def carry(self, s: Solved) -> None:
+    def carry(self, s: Solved, geo) -> None:
+        """What the next step starts from: ``s``'s solution, and natural fractures that
+        the fluid of ``s`` enters (in ``geo``, the run's geometry after the advance)."""
+        self._fill(s, geo)
         self._drop_previous()
         self.previous = (s.es, s.state.problem.x.copy())
+
+    def _fill(self, s: Solved, geo) -> None:
+        """With ``fill_natural_fractures``: the fluid of an HF that ends on a natural
+        fracture of ``geo`` (a T-junction: arrested there) enters it once the pressure at
+        the junction exceeds the NF's normal stress (``HydraulicModel.opening_pressure``),
+        both from the solved step ``s`` (``HydraulicModel.fill``); recorded."""
+        from dolfrac.xfem import evaluate
+
+        hm = self.hm
+        if not hm.fill_natural_fractures:
+            return
+        for j in geo.junctions():
+            if j.kind != "T" or j.branch not in hm.hf or geo.cracks[j.main].kind != "NF":
+                continue
+            x = np.array(j.point)
+            p = evaluate.face_pressure(s.es, s.state.w, j.branch, x)
+            sigma_n = hm.opening_pressure(s.state, j.main)
+            if p > sigma_n:
+                hm.fill(geo, self.fs, j.main, x, s.state)
+                self.filled.append({"step": s.step, "t": self.fs.t, "nf": j.main, "hf": j.branch,
+                                    "point": list(j.point), "p": p, "sigma_N": sigma_n})
 
     def time(self, s: Solved) -> float:
         return self.fs.t
@@ -350,6 +375,8 @@ class FluidDriven:
             out["fluid_dofs_per_rank"] = s.es.comm.allgather(s.es.fluid.imap.size_local)
         if self.stages:
             out["stages"] = [self.stage_summary(st, s.es.geo) for st in self.stages]
+        if self.hm.fill_natural_fractures:
+            out["natural_fractures_filled"] = self.filled
         return out
 
     def stage_summary(self, st: Stage, geo) -> dict:
@@ -369,7 +396,8 @@ class FluidDriven:
     def snapshot(self) -> tuple[dict, dict]:
         """(JSON data, arrays) of what the next step starts from."""
         data = {"fluid": self.fs.to_json(), "dt_prev": self.dt_prev, "dt_guess": self.dt_guess, "held": self.held,
-                "dt_peak": self.dt_peak, "dt_last": self.dt_last, "totals": self.totals, "pending": self.pending}
+                "dt_peak": self.dt_peak, "dt_last": self.dt_last, "totals": self.totals, "pending": self.pending,
+                "filled": self.filled}
         arrays = {}
         if self.previous is not None:
             es, x = self.previous
@@ -385,6 +413,7 @@ class FluidDriven:
         self.dt_peak, self.dt_last = float(data.get("dt_peak", 0.0)), float(data.get("dt_last", 0.0))
         self.totals = {k: int(v) for k, v in data["totals"].items()}
         self.pending = [int(k) for k in data.get("pending", [])]
+        self.filled = list(data.get("filled", []))
         self.hm.sync(setup.geometry, self.fs)
         if "previous_geometry" in data:
             geo = _geometry_from_json(data["previous_geometry"], setup.geometry.cavities)

@@ -5,11 +5,13 @@ q(r) = (1 − r²/R²)² for r < R (q = 1 at the tip, C¹ at r = R),
 
     I = ∫_A (σ_ij u^aux_i,1 + σ^aux_ij u_i,1 − σ_ik ε^aux_ik δ_1j) q,_j dA
         − ∫_{Γ+ ∪ Γ−} t_i u^aux_i,1 q dΓ,
-    K_I = E' I(mode I, K^aux = 1)/2,   K_II = E' I(mode II)/2,
+    K_I = E' I(mode I, K^aux = 1)/2,   K_II = E' I(mode II)/2,   T = E' I(point force, f = 1),
 
 where t = σ·ν is the traction on the loaded crack faces (outward normal ν): −p ν of a
 pressure, the contact tractions of closed faces (``forms.contact``, t⁻ = −t⁺); the
-auxiliary Williams fields are traction free there. The J-integral
+auxiliary Williams fields are traction free there. T = σ⁰₁₁ − σ⁰₂₂ is the stress
+difference of the constant term σ⁰ of the near-tip field (Kfouri 1986: the T-stress when
+the faces are traction free; with a face pressure p, σ⁰₂₂ = −p and σ⁰₁₁ = T − p). The J-integral
 J = ∫_A (σ_ij u_i,1 − W δ_1j) q,_j dA − ∫ t_i u_i,1 q dΓ cross-checks
 J = (K_I² + K_II²)/E'. The crack faces inside A are assumed straight (along e).
 
@@ -44,12 +46,12 @@ class _TipConstants:
     tip: fem.Constant  # x_tip (m)
     e: fem.Constant  # unit crack direction
     R: fem.Constant  # domain radius (m)
-    mode: fem.Constant  # (c_I, c_II) weights of the auxiliary modes
+    mode: fem.Constant  # (c_I, c_II, c_T) weights of the auxiliary fields
 
     @classmethod
     def create(cls, msh):
         return cls(fem.Constant(msh, np.zeros(2)), fem.Constant(msh, np.array([1.0, 0.0])),
-                   fem.Constant(msh, 1.0), fem.Constant(msh, np.array([1.0, 0.0])))
+                   fem.Constant(msh, 1.0), fem.Constant(msh, np.array([1.0, 0.0, 0.0])))
 
     def set(self, tip_pos, e, R, mode):
         self.tip.value[:] = tip_pos
@@ -66,15 +68,22 @@ def _frame(x, c: _TipConstants):
 
 
 def aux_displacement(x, c: _TipConstants, mat: Material):
-    """Williams mode-I/II displacement (K^aux = 1, weights c.mode) in global axes."""
+    """The auxiliary displacement in global axes, weights c.mode: the Williams mode-I/II
+    fields (K^aux = 1) and the field of a unit point force f = 1 N/m at the tip
+    (Kim & Paulino 2003, IJNME 58; σ₁₁ = −f cos³θ/πr, σ₂₂ = −f cosθ sin²θ/πr,
+    σ₁₂ = −f cos²θ sinθ/πr; traction free on the faces), whose interaction integral is
+    I = (σ⁰₁₁ − σ⁰₂₂)/E' for the constant term σ⁰ of the near-tip expansion (``T_stress``)."""
     e, n, x1, x2 = _frame(x, c)
-    r = ufl.sqrt(x1**2 + x2**2)
+    r2 = x1**2 + x2**2
+    r = ufl.sqrt(r2)
     th = ufl.atan2(x2, x1)
     mu, kap = mat.shear_modulus, mat.kappa
     f = ufl.sqrt(r / (2 * np.pi)) / (2 * mu)
     s2, c2 = ufl.sin(th / 2), ufl.cos(th / 2)
     u1 = c.mode[0] * f * c2 * (kap - 1 + 2 * s2**2) + c.mode[1] * f * s2 * (kap + 1 + 2 * c2**2)
     u2 = c.mode[0] * f * s2 * (kap + 1 - 2 * c2**2) - c.mode[1] * f * c2 * (kap - 1 - 2 * s2**2)
+    u1 += c.mode[2] * (-(1 + kap) * ufl.ln(r) / (8 * np.pi * mu) - x2**2 / r2 / (4 * np.pi * mu))
+    u2 += c.mode[2] * (-(kap - 1) * th / (8 * np.pi * mu) + x1 * x2 / r2 / (4 * np.pi * mu))
     return u1 * e + u2 * n
 
 
@@ -103,7 +112,10 @@ def j_integrand(grad_u, sigma, x, c: _TipConstants):
 
 def face_aux_displacement(x, c: _TipConstants, mat: Material, S):
     """u^aux on the crack face of side S = ±1 (θ = Sπ, straight face):
-    S (κ + 1) √(r/2π)/(2μ) (c_I x₂ + c_II x₁) (m per unit K^aux, x₁ = e, x₂ = e_z × e)."""
+    S (κ + 1) √(r/2π)/(2μ) (c_I x₂ + c_II x₁) (m per unit K^aux, x₁ = e, x₂ = e_z × e).
+    The point-force field has no face term for normal face tractions (its u₂ is constant
+    along a straight face and t₁ = 0): shear face tractions (friction of closed faces)
+    are left out of ``T_stress``."""
     e, n, x1, x2 = _frame(x, c)
     r = ufl.sqrt(x1**2 + x2**2)
     f = S * (mat.kappa + 1) * ufl.sqrt(r / (2 * np.pi)) / (2 * mat.shear_modulus)
@@ -186,8 +198,10 @@ class SIFEvaluator:
         return fem.form(self._ufl[name] * dx(1))
 
     def evaluate(self, tip, radii) -> list[dict]:
-        """[{"R", "KI", "KII", "J", "J_from_K"}] for one ``levelset.Tip`` and each domain
-        radius R (m) in ``radii``."""
+        """[{"R", "KI", "KII", "T", "J", "J_from_K"}] for one ``levelset.Tip`` and each
+        domain radius R (m) in ``radii``; T = σ⁰₁₁ − σ⁰₂₂ (Pa), the stress difference of
+        the constant term of the near-tip field in the tip frame (the T-stress of a crack
+        with traction-free faces)."""
         comm = self.es.comm
         es = self.es
         # background cells of the standard region that meet the largest disk (the weight
@@ -218,11 +232,12 @@ class SIFEvaluator:
         rows = []
         for R in radii:
             out = {"R": R}
-            for name, mode in (("KI", (1.0, 0.0)), ("KII", (0.0, 1.0))):
+            for name, mode, scale in (("KI", (1.0, 0.0, 0.0), 0.5), ("KII", (0.0, 1.0, 0.0), 0.5),
+                                      ("T", (0.0, 0.0, 1.0), 1.0)):
                 for c in (self.cb, self.cc):
                     c.set(tip.position, tip.direction, R, mode)
                 val = integral(fI) + integral(self.I_cut)
-                out[name] = comm.allreduce(val, op=MPI.SUM) * self.mat.E_prime / 2
+                out[name] = comm.allreduce(val, op=MPI.SUM) * self.mat.E_prime * scale
             J = integral(fJ) + integral(self.J_cut)
             out["J"] = comm.allreduce(J, op=MPI.SUM)
             out["J_from_K"] = (out["KI"] ** 2 + out["KII"] ** 2) / self.mat.E_prime

@@ -206,7 +206,7 @@ class ElasticModel:
         return (F_cut, F_faces) if self._affine else (F_cut + F_faces, None)
 
     def sifs(self, state: State, radii: tuple[float, ...] = (0.6, 0.8, 1.0)) -> list[dict]:
-        """K_I, K_II (Pa·m^½) and J (J/m²) at each tip for the domain radii
+        """K_I, K_II (Pa·m^½), T (Pa, ``SIFEvaluator.evaluate``) and J (J/m²) at each tip for the domain radii
         R = f·R_max (f in ``radii``), R_max from ``sif_domain_radius``. The reported K
         is that of the largest radius; ``spread`` is the largest relative deviation of
         K_I between the radii (path independence)."""
@@ -224,9 +224,17 @@ class ElasticModel:
             ref = max(abs(KI[-1]), 1e-300)
             out.append({"tip": t, "crack": tip.crack, "end": tip.end, "position": tip.position.tolist(),
                         "direction": tip.direction.tolist(), "KI": rows[-1]["KI"], "KII": rows[-1]["KII"],
+                        "T": rows[-1]["T"],
                         "J": rows[-1]["J"], "J_from_K": rows[-1]["J_from_K"],
                         "spread": float(np.abs(KI - KI[-1]).max() / ref), "radii": rows})
         return out
+
+    def face_pressure(self, state: State, tip) -> float:
+        """The pressure (Pa) on the faces of ``tip``'s crack at the tip: the fluid
+        pressure there in a fluid-driven state, else the crack's pressure load."""
+        if state.es.with_pressure:
+            return evaluate.face_pressure(state.es, state.w, tip.crack, tip.position)
+        return float(self.loads.pressures.get(tip.crack, 0.0))
 
     def sif_domain_radius(self, geo: Geometry, tip, h: float) -> float:
         """The largest interaction-integral domain radius R_max (m) of ``tip``, whose

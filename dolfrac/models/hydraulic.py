@@ -109,8 +109,10 @@ class FluidState:
     """What carries over between steps: the time t (s), the volume injected at each
     injection point and leaked from each crack (m²), the aperture samples of each crack
     (σ_q, w_q·weight_q, weight_q; Σ w_q·weight_q is its stored volume), the front
-    history (t, σ_front) of each crack end (k, e), and of each propped fracture its
-    pack width and the volume that drained from it when it was propped (m²)."""
+    history (t, σ_front) of each crack end (k, e), of each propped fracture its
+    pack width and the volume that drained from it when it was propped (m²), and of
+    each natural fracture the fluid has entered (``HydraulicModel.fill``) the aperture
+    volume it held then (m², no fluid) and the junction point (its origin σ = 0, m)."""
 
     t: float = 0.0
     injected: dict[str, float] = field(default_factory=dict)
@@ -119,20 +121,22 @@ class FluidState:
     fronts: dict[tuple[int, int], list[tuple[float, float]]] = field(default_factory=dict)
     propped: dict[int, PackWidth] = field(default_factory=dict)
     drained: dict[int, float] = field(default_factory=dict)
+    joined: dict[int, tuple[float, float, float]] = field(default_factory=dict)  # k: (V₀, x, y)
 
     def stored(self, k: int) -> float:
         return float(self.samples[k][1].sum()) if k in self.samples else 0.0
 
     def arrival(self, k: int, sigma: np.ndarray, t_new: float, front_new: dict) -> np.ndarray:
         """t0(σ) on crack k: when the fluid front passed σ (0 inside the initial crack);
-        the front moves at constant speed during the current step to ``front_new``."""
+        the front moves at constant speed during the current step to ``front_new``
+        (before the first entry of the history: its time, the time the crack filled)."""
         t0 = np.zeros_like(sigma)
         for e in (0, 1):
             hist = self.fronts[(k, e)]
             ts = np.array([h[0] for h in hist] + [t_new])
             ss = np.abs(np.array([h[1] for h in hist] + [front_new[(k, e)]]))
             side = sigma < 0 if e == 0 else sigma >= 0
-            t0[side] = np.interp(np.abs(sigma[side]), ss, ts, left=0.0, right=t_new)
+            t0[side] = np.interp(np.abs(sigma[side]), ss, ts, left=ts[0], right=t_new)
         return t0
 
     def to_json(self) -> dict:
@@ -141,7 +145,8 @@ class FluidState:
                 "samples": {str(k): [a.tolist() for a in s] for k, s in self.samples.items()},
                 "fronts": [[k, e, [list(h) for h in hist]] for (k, e), hist in self.fronts.items()],
                 "propped": {str(k): p.to_json() for k, p in self.propped.items()},
-                "drained": {str(k): v for k, v in self.drained.items()}}
+                "drained": {str(k): v for k, v in self.drained.items()},
+                "joined": {str(k): list(v) for k, v in self.joined.items()}}
 
     @classmethod
     def from_json(cls, d: dict) -> FluidState:
@@ -150,7 +155,8 @@ class FluidState:
                    samples={int(k): tuple(np.asarray(a, float) for a in s) for k, s in d["samples"].items()},
                    fronts={(int(k), int(e)): [tuple(h) for h in hist] for k, e, hist in d["fronts"]},
                    propped={int(k): PackWidth(*p) for k, p in d.get("propped", {}).items()},
-                   drained={int(k): float(v) for k, v in d.get("drained", {}).items()})
+                   drained={int(k): float(v) for k, v in d.get("drained", {}).items()},
+                   joined={int(k): tuple(float(a) for a in v) for k, v in d.get("joined", {}).items()})
 
 
 @dataclass
@@ -204,7 +210,7 @@ class HydraulicModel:
                  residual_aperture: float = 1e-7, stabilization: float = 10.0, tip: TipCondition = TipCondition(),
                  control: str = "toughness", search: timestep.SearchSettings = timestep.SearchSettings(),
                  hf_contact: ContactParameters | None = None, nf_contact: dict[int, ContactParameters] | None = None,
-                 proppant: Proppant | None = None):
+                 proppant: Proppant | None = None, fill_natural_fractures: bool = False):
         self.el, self.fluid, self.injections = elastic, fluid, list(injections)
         self.law, self.tip, self.search = law, tip, search
         if control not in ("toughness", "mass-balance"):
@@ -225,6 +231,7 @@ class HydraulicModel:
             if geo.cracks[k].kind != "NF":
                 raise ValueError(f"nf_contact: crack {k} is not a natural fracture")
         self.proppant = proppant or Proppant()
+        self.fill_natural_fractures = bool(fill_natural_fractures)
         self.hf = [k for k, c in enumerate(geo.cracks) if c.kind == "HF"]
         self.propped: dict[int, PackWidth] = {}
         self.waiting: list[int] = []
@@ -300,8 +307,11 @@ class HydraulicModel:
     # -- stages -------------------------------------------------------------------------
     def sync(self, geo: Geometry, fs: FluidState) -> None:
         """The fluid-filled, the propped and the waiting cracks of ``geo`` and ``fs``
-        (after a change of stage or a restart)."""
+        (after a change of stage, a natural fracture filled or a restart)."""
         self.hf = [k for k, c in enumerate(geo.cracks) if c.kind == "HF"]
+        for k, (_, x, y) in fs.joined.items():  # filled natural fractures: fluid, HF contact
+            self.origins[k] = np.array([x, y])
+            self.nf_contact.pop(k, None)
         dry = [k for k, c in enumerate(geo.cracks) if c.kind == "PF"]
         self.propped = {k: fs.propped[k] for k in dry if k in fs.propped}
         self.waiting = [k for k in dry if k not in fs.propped]
@@ -340,6 +350,42 @@ class HydraulicModel:
         fs.drained[k] = float(wq.sum())
         self._turn(geo, fs, k, "PF", "active", "propped")
         return width
+
+    def opening_pressure(self, state: State, k: int) -> float:
+        """The normal stress (Pa, compression positive) the fluid must exceed to open
+        natural fracture k in ``state``: the mean contact pressure σ_N over its faces
+        (``contact.face_states``; 0 where it is open)."""
+        from dolfrac.forms.contact import face_states
+
+        if state.contact is None or k not in state.contact.params:
+            return 0.0
+        fst = face_states(state.es, state.w, state.contact)
+        mine = fst["crack"] == k
+        comm = state.es.comm
+        force = comm.allreduce(float((fst["sigma_N"][mine] * fst["length"][mine]).sum()))
+        length = comm.allreduce(float(fst["length"][mine].sum()))
+        return force / length if length > 0 else 0.0
+
+    def fill(self, geo: Geometry, fs: FluidState, k: int, x: np.ndarray, state: State) -> None:
+        """The fluid of an HF arrested on natural fracture k at the junction point x
+        enters it (``[fluid] fill_natural_fractures``): k becomes a fluid-filled crack
+        (kind "HF": pressure dofs joined to the HF's at x, ``fluid.FluidNetwork``; the
+        contact law of HF faces; its natural tips active), with σ measured from x. Its
+        aperture in ``state`` is the old aperture of its first step, booked in
+        ``fs.joined`` (it held no fluid), so the balance stays exact; its leak-off
+        starts now (the fronts start at its ends at t)."""
+        crack = geo.cracks[k]
+        if crack.kind != "NF":
+            raise ValueError(f"fill: crack {k} is not a natural fracture")
+        crack.kind = "HF"
+        crack.state = ["active" if st == "natural" else st for st in crack.state]
+        self.origins[k] = np.asarray(x, float)
+        fs.samples[k] = self._samples(state.es, state.w, k, geo)
+        fs.joined[k] = (fs.stored(k), float(x[0]), float(x[1]))
+        fs.leaked[k] = 0.0
+        s_ends = self.sigma(geo, k, crack.points[[0, -1]])
+        fs.fronts[(k, 0)], fs.fronts[(k, 1)] = [(fs.t, float(s_ends[0]))], [(fs.t, float(s_ends[1]))]
+        self.sync(geo, fs)
 
     def closure(self, geo: Geometry) -> HydraulicStep:
         """The state once every stage is propped and drained: elasticity with the faces
@@ -447,12 +493,12 @@ class HydraulicModel:
         """(σ_q, w_q·weight_q, weight_q) of every HF at the Gauss points of its facets
         (``evaluate.crack_traces``: the opening as the assembled forms integrate it),
         gathered to all ranks; Σ w_q·weight_q is the crack's stored volume (m²)."""
-        out = {}
-        for k in self.hf:
-            x, wq, weights = evaluate.crack_traces(es, w, k)
-            sq = self.sigma(es.geo, k, x) if len(x) else np.empty(0)
-            out[k] = tuple(np.concatenate(es.comm.allgather(a)) for a in (sq, wq * weights, weights))
-        return out
+        return {k: self._samples(es, w, k, es.geo) for k in self.hf}
+
+    def _samples(self, es: EnrichedSpace, w: fem.Function, k: int, geo: Geometry) -> Samples:
+        x, wq, weights = evaluate.crack_traces(es, w, k)
+        sq = self.sigma(geo, k, x) if len(x) else np.empty(0)
+        return tuple(np.concatenate(es.comm.allgather(a)) for a in (sq, wq * weights, weights))
 
     # -- propagation ratios -----------------------------------------------------------
     def tip_ratios(self, es: EnrichedSpace, state: State, sifs: list[dict], dt: float,
@@ -515,8 +561,15 @@ class HydraulicModel:
         es.transfer(old, x_old, pb.x)
         fo, fn = old.fluid, es.fluid
         p_all = slv.global_values(es.comm, x_old, _p_columns(old, np.arange(fo.n)))
-        for k in self.hf:
-            p = np.interp(self.sigma(es.geo, k, fn.node_x(k)), self.sigma(old.geo, k, fo.node_x(k)), p_all[fo.dof[k]])
+        p_new = np.full(fn.n, np.nan)
+        for k in sorted(self.hf, key=lambda k: k not in fo.dof):  # a crack just filled: after those it joins
+            if k in fo.dof:
+                p = np.interp(self.sigma(es.geo, k, fn.node_x(k)), self.sigma(old.geo, k, fo.node_x(k)),
+                              p_all[fo.dof[k]])
+            else:  # the pressure of the dof it shares with the network it joined
+                known = p_new[fn.dof[k]][~np.isnan(p_new[fn.dof[k]])]
+                p = np.full(len(fn.dof[k]), known.max() if len(known) else 0.0)
+            p_new[fn.dof[k]] = p
             mine = fn.owner[fn.dof[k]] == es.comm.rank
             pb.x.setValues(_p_columns(es, fn.dof[k][mine]).astype(PETSc.IntType), p[mine])
         pb.x.assemble()
@@ -696,13 +749,15 @@ class HydraulicModel:
         """Per connected fluid network (cracks joined by a shared dof; each propped
         fracture on its own): injected, stored, leaked and drained volumes (m²) and the
         balance error (injected − stored − leaked − drained) relative to the volume
-        injected into the network (or, into a network not yet pumped, into all of them)."""
+        injected into the network (or, into a network not yet pumped, into all of them).
+        The stored volume of a filled natural fracture counts from the aperture it had
+        when the fluid entered it (``fill``)."""
         out = []
         total = sum(fs.injected.values())
         comps = (list(es.fluid.components) if es.fluid is not None else []) + [[k] for k in self.propped]
         for comp in comps:
             inj = sum(fs.injected.get(i.name, 0.0) for i in self.injections if i.crack in comp)
-            st = sum(fs.stored(k) for k in comp)
+            st = sum(fs.stored(k) - fs.joined.get(k, (0.0,))[0] for k in comp)
             lk = sum(fs.leaked.get(k, 0.0) for k in comp)
             dr = sum(fs.drained.get(k, 0.0) for k in comp)
             err = (inj - st - lk - dr) / max(inj if inj > 0 else total, 1e-300)

@@ -7,7 +7,9 @@ the domain (``grow`` records the state). A new segment that reaches a natural
 fracture is cut there and the crossing decision is taken (``crossing``: extended
 Renshaw–Pollard with the stresses of the solution): the HF crosses (it continues one
 increment past the NF on its line: an X-junction) or is arrested (its end is the
-intersection point, no longer a tip: a T-junction).
+intersection point, no longer a tip: a T-junction). Another hydraulic or propped
+fracture is an obstacle of the same kind (``fractures``), decided with its own contact
+law.
 """
 
 from dataclasses import dataclass, field
@@ -174,6 +176,14 @@ def nudge(bg, p: np.ndarray, d: np.ndarray, h: float) -> np.ndarray:
     return q
 
 
+def fractures(obs: Obstacles, geo, k: int) -> Obstacles:
+    """``obs`` with, for a tip of crack k, every other crack that is not a natural
+    fracture (hydraulic, propped: they grow, so their current polylines) as an obstacle
+    it may reach (``Obstacles.natural``: the crossing decision)."""
+    others = {j: c.points.copy() for j, c in enumerate(geo.cracks) if j != k and c.kind != "NF"}
+    return Obstacles(obs.bounds, obs.holes, obs.cavities, {**obs.natural, **others}) if others else obs
+
+
 def _through(q: np.ndarray, d: np.ndarray, da: float, k: int, obs: Obstacles, overshoot: float,
              cross) -> tuple[np.ndarray, str, int]:
     """Where a tip goes that reached natural fracture k at q (m) along the unit d:
@@ -194,9 +204,10 @@ def advance_tips(geo, tips, sifs: list[dict], lengths: np.ndarray, obs: Obstacle
                  cross=None) -> dict:
     """Advance every tip t by ``lengths[t]`` (m, 0: it stays) in the kink direction of
     its SIFs (Eq. (18)): cut at a cavity (penetrates), the boundary or a meshed hole
-    (leaves the domain), a natural fracture (``cross(t, q, d, k)`` says whether tip t,
-    reaching NF k at q (m) along the unit d, crosses it: see ``_through``; without it
-    every such tip is arrested), moved off background edges (``nudge``, given ``bg``).
+    (leaves the domain), a natural fracture or another fracture (``fractures``;
+    ``cross(t, q, d, k)`` says whether tip t, reaching crack k at q (m) along the unit d,
+    crosses it: see ``_through``; without it every such tip is arrested), moved off
+    background edges (``nudge``, given ``bg``).
     Returns the ``Kink`` of each tip that is still active, by (crack, end)."""
     from dolfrac.propagation.criteria import kink_angle
 
@@ -208,9 +219,10 @@ def advance_tips(geo, tips, sifs: list[dict], lengths: np.ndarray, obs: Obstacle
         alpha = float(kink_angle(s["KI"], s["KII"]))
         h = tip_h[t]
         d = kinked_direction(tip.direction, alpha)
-        q, event, j = advance(tip.position, tip.direction, alpha, da, obs, overshoot=0.1 * h)
+        obs_t = fractures(obs, geo, tip.crack)
+        q, event, j = advance(tip.position, tip.direction, alpha, da, obs_t, overshoot=0.1 * h)
         if event == "reached":
-            q, event, j = _through(q, d, da, j, obs, 0.1 * h,
+            q, event, j = _through(q, d, da, j, obs_t, 0.1 * h,
                                    (lambda x, e, k, t=t: cross(t, x, e, k)) if cross else (lambda x, e, k: False))
         if event == "active" and bg is not None:
             q = nudge(bg, q, d, h)
@@ -249,7 +261,7 @@ def local_symmetry(geo, tips, sifs: list[dict], kinks: dict, obs: Obstacles, tip
         if s["KII"] * k.KII >= 0 or abs(s["KII"]) < min(LOCAL_SYMMETRY * abs(s["KI"]), abs(k.KII)):
             continue
         a_star = k.alpha * k.KII / (k.KII - s["KII"])
-        q, event, _ = advance(k.start, k.direction, a_star, k.length, obs, 0.1 * tip_h[t])
+        q, event, _ = advance(k.start, k.direction, a_star, k.length, fractures(obs, geo, tip.crack), 0.1 * tip_h[t])
         if event == "active":
             geo.cracks[tip.crack].points[0 if tip.end == 0 else -1] = q
             moved += 1

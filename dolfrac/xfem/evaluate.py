@@ -1,5 +1,6 @@
 """Pointwise evaluation of the enriched displacement of Eq. (7) (output, verification,
-the apertures of the time control), exact inside each sub-cell (numpy, no quadrature)."""
+the apertures of the time control), exact inside each sub-cell (numpy, no quadrature),
+and of the fluid pressure on the crack faces."""
 
 from __future__ import annotations
 
@@ -157,3 +158,30 @@ def facet_trace(es, w: fem.Function, cells: np.ndarray, x: np.ndarray) -> np.nda
         for li, fld in enumerate(s.fields):
             u += F[:, li, None] * fv[:, fld]
     return u
+
+
+def face_pressure(es, w: fem.Function, k: int, x: np.ndarray) -> float:
+    """The fluid pressure (Pa) of a fluid-driven ``es`` at the point x (2,) of crack k's
+    faces (a tip, a vertex): the P1 pressure of the crack facet nearest to x (over all
+    ranks), interpolated at x. Collective."""
+    from dolfinx import mesh as dmesh
+
+    cm = es.cmesh
+    f = es.imesh.crack_facets.get(k, np.empty(0, np.int32))
+    best = (np.inf, 0.0)
+    if len(f):
+        X = cm.geometry.x[:, :2]
+        gv = dmesh.entities_to_geometry(cm, 1, f.astype(np.int32))
+        a, b = X[gv[:, 0]], X[gv[:, 1]]
+        ab = b - a
+        t = np.clip(np.einsum("ij,ij->i", x - a, ab) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
+        d = np.linalg.norm(a + t[:, None] * ab - x, axis=1)
+        i = int(np.argmin(d))
+        cm.topology.create_connectivity(1, 2)
+        f2c = cm.topology.connectivity(1, 2)
+        cell = f2c.array[f2c.offsets[f[i]]]
+        lam = cut.barycentric(X[cm.geometry.dofmaps[0][cell]][None], (a[i] + t[i] * ab[i])[None, None])[0, 0]
+        bsW = es.W.dofmap.index_map_bs
+        p = w.x.array.reshape(-1, bsW)[es.W.dofmap.list[cell], 2 * es.n_fields]
+        best = (float(d[i]), es.pressure_scale * float(lam @ p))
+    return min(es.comm.allgather(best))[1]

@@ -28,7 +28,9 @@ class FluidNetwork:
     One graph over all fluid-carrying cracks: ``s[k]`` the sorted arc lengths of the
     nodes of crack k, ``dof[k]`` the fluid dof of each node. Nodes inside one meshed
     hole share one dof, whichever crack they are on: the lumped wellbore pressure,
-    which connects the wings on either side and the cracks that meet in the hole.
+    which connects the wings on either side and the cracks that meet in the hole. So do
+    the nodes of two fluid-carrying cracks at a junction point (``joints``: an HF ending
+    on a fluid-filled NF or on another HF), where the flux of the branches balances.
     ``components``: the connected networks (lists of cracks that share a dof);
     ``imap``: the fluid dof IndexMap (``owner``, ``column``, ``local``: see
     ``_distribute``); ``rows``: (W dof, fluid dof, weight) triplets of the pressure rows
@@ -37,19 +39,23 @@ class FluidNetwork:
 
     def __init__(self, comm, cracks: list[Crack], hf: list[int], facet_vertices: dict[int, np.ndarray],
                  vertex_x: np.ndarray, primary: dict[int, np.ndarray], h: float,
-                 extra_s: dict[int, list[float]] | None = None, holes=(), owned_vertices: int | None = None):
+                 extra_s: dict[int, list[float]] | None = None, holes=(), joints=(),
+                 owned_vertices: int | None = None):
         """``facet_vertices[k]``: W dofs of the crack-k facet vertices; ``primary[k]``:
         boolean per entry of it, True where the vertex is a crossing with a background
         edge (or a polyline vertex); the other crack vertices (sub-cell refinement
         points) get the pressure interpolated linearly in s between fluid nodes.
         ``holes``: (centre, radius) of meshed wellbores the cracks run through;
-        ``owned_vertices``: the number of W dofs this rank owns (all, if None)."""
+        ``joints``: junction points (x, y) of fluid-carrying cracks (each crack there must
+        have a node: a polyline vertex or an ``extra_s``); ``owned_vertices``: the number of W dofs this rank owns (all, if None)."""
         self.cracks, self.hf = cracks, hf
         tol = 1e-9 * h
         self.s, self.dof = {}, {}
         self.rows: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (W dof, fluid dof, weight)
         n = 0
-        hole_dof: dict[int, int] = {}
+        shared: dict[tuple[str, int], int] = {}  # the dof of each hole / joint
+        joints = np.asarray(joints, float).reshape(-1, 2)
+        seen = np.empty(0, dtype=np.int64)  # the W dofs that have their pressure rows
         for k in hf:
             v = facet_vertices.get(k, np.empty(0, dtype=np.int64))
             sv = cracks[k].arc_length(vertex_x[v]) if len(v) else np.empty(0)
@@ -60,19 +66,27 @@ class FluidNetwork:
             nodes = allv[keep]
             self.s[k] = nodes
             x = cracks[k].point_at(nodes)
-            hole = np.full(len(nodes), -1)
+            group: list[tuple[str, int] | None] = [None] * len(nodes)
             for i, (c, r) in enumerate(holes):
-                hole[np.hypot(x[:, 0] - c[0], x[:, 1] - c[1]) <= r * (1 + 1e-6)] = i
+                for j in np.nonzero(np.hypot(x[:, 0] - c[0], x[:, 1] - c[1]) <= r * (1 + 1e-6))[0]:
+                    group[j] = ("hole", i)
+            for i, q in enumerate(joints):
+                d = np.hypot(x[:, 0] - q[0], x[:, 1] - q[1])
+                if len(d) and d.min() <= 1e-6 * h:
+                    group[int(np.argmin(d))] = ("joint", i)
             dof = np.empty(len(nodes), dtype=np.int64)
-            for i, hi in enumerate(hole):
-                if hi >= 0 and hi in hole_dof:
-                    dof[i] = hole_dof[hi]
+            for i, g in enumerate(group):
+                if g is not None and g in shared:
+                    dof[i] = shared[g]
                 else:
                     dof[i], n = n, n + 1
-                    if hi >= 0:
-                        hole_dof[hi] = dof[i]
+                    if g is not None:
+                        shared[g] = dof[i]
             self.dof[k] = dof
-            if len(v):
+            if len(v):  # a vertex on two cracks (at a joint) takes its pressure once
+                fresh = ~np.isin(v, seen)
+                seen = np.union1d(seen, v)
+                v, sv = v[fresh], sv[fresh]
                 j = np.clip(np.searchsorted(nodes, sv) - 1, 0, len(nodes) - 2)
                 t = np.clip((sv - nodes[j]) / (nodes[j + 1] - nodes[j]), 0.0, 1.0)
                 t[np.abs(t) < 1e-12] = 0.0

@@ -304,8 +304,14 @@ class EnrichedSpace:
             extra = {}
             for k, p in self.fluid_points:
                 extra.setdefault(k, []).append(float(self.geo.cracks[k].arc_length(p[None])[0]))
+            joints = [j.point for j in self.geo.junctions() if j.main in hf and j.branch in hf]
+            for q in joints:  # a node of both cracks at their junction
+                for k in hf:
+                    c = self.geo.cracks[k]
+                    if abs(c.signed_distance(np.array([q]))[0]) <= 1e-9 * self.bg.hmin:
+                        extra.setdefault(k, []).append(float(c.arc_length(np.array([q]))[0]))
             self.fluid = FluidNetwork(self.comm, self.geo.cracks, hf, fv, wx, primary, self.bg.hmin, extra,
-                                      self.holes, owned_vertices=self.W.dofmap.index_map.size_local)
+                                      self.holes, joints, owned_vertices=self.W.dofmap.index_map.size_local)
             blocks["p"] = (self.fluid.imap, 1)
         self.columns = BlockLayout(blocks)
 
