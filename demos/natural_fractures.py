@@ -19,7 +19,6 @@ HF–NF decisions of ``junctions.csv`` (cross or arrest, μ against μ_c).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -27,7 +26,7 @@ import numpy as np
 
 import dolfrac  # noqa: F401  (imports dolfinx_solver first when present)
 from dolfrac import io
-from dolfrac.study import load_study, run_study
+from dolfrac.study import run_demo
 
 HERE = Path(__file__).resolve().parent
 STATE_COLOURS = {"open": "tab:blue", "stick": "tab:green", "slip": "tab:red"}
@@ -73,20 +72,10 @@ def plot_contact(path: Path, runs: dict[str, tuple[str, dict]]) -> Path:
 
 
 def main(argv=None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=Path("results/natural_fractures"))
-    ap.add_argument("--workers", type=int, default=None, help="runs at once (default: the cores)")
-    ap.add_argument("--max-steps", type=int, default=None, help="fewer steps per run (smoke test)")
-    args = ap.parse_args(argv)
-    study = load_study(HERE / "natural_fractures.toml")
-    if args.max_steps is not None:
-        for r in study.runs:
-            r.case["propagation"]["max_steps"] = min(args.max_steps, r.case["propagation"].get("max_steps", 40))
-    summaries = run_study(study, args.out, args.workers)
-    rows = {r["run"]: r for r in io.read_table(args.out / "study.csv")}
+    study, summaries, rows, out = run_demo(HERE / "natural_fractures.toml", argv, __doc__.splitlines()[0])
     cases, contact = {}, {}
     for run, s in zip(study.runs, summaries):
-        d = args.out / run.name
+        d = out / run.name
         row = rows.get(run.name, {})
         entry = {"label": run.label, "status": s.get("status"), "stop_reason": s.get("stop_reason"),
                  "steps": s.get("steps"), "max_deflection_m": row.get("crack0_end_max_deflection_m"),
@@ -101,15 +90,15 @@ def main(argv=None) -> dict:
             entry["final_junctions"] = s.get("junctions", {}).get("final", [])
         cases[run.name] = entry
     if contact:
-        plot_contact(args.out / "nf_contact.png", contact)
-    io.write_json(args.out / "natural_fractures.json", cases)
+        plot_contact(out / "nf_contact.png", contact)
+    io.write_json(out / "natural_fractures.json", cases)
     for name, e in cases.items():
         nf = e.get("nf")
         print(f"{name}: {e['status']} ({e['stop_reason']}), deflection {e['max_deflection_m']} m"
               + (f", NF open/stick/slip {nf['length_m']} m, max slip {nf['max_slip_m']:.3g} m, "
                  f"decisions {[x.get('decision') for x in e['decisions']]}" if nf else ""))
     failed = [r.name for r, s in zip(study.runs, summaries) if s.get("status") != "completed"]
-    print(f"{len(study.runs) - len(failed)} of {len(study.runs)} runs completed; results in {args.out}")
+    print(f"{len(study.runs) - len(failed)} of {len(study.runs)} runs completed; results in {out}")
     if failed:
         print(f"failed: {', '.join(failed)}", file=sys.stderr)
         raise SystemExit(1)

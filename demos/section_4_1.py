@@ -20,7 +20,6 @@ the paper's findings against those metrics and writes them to ``trends.json``.
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 import sys
@@ -28,7 +27,7 @@ from pathlib import Path
 
 import dolfrac  # noqa: F401  (imports dolfinx_solver first when present)
 from dolfrac import io
-from dolfrac.study import load_study, run_study
+from dolfrac.study import run_demo
 
 HERE = Path(__file__).resolve().parent
 
@@ -69,26 +68,16 @@ def trends(rows: dict[str, dict]) -> list[dict]:
 
 
 def main(argv=None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=Path("results/section_4_1"))
-    ap.add_argument("--workers", type=int, default=None, help="runs at once (default: the cores)")
-    ap.add_argument("--max-steps", type=int, default=None, help="fewer steps per run (smoke test)")
-    args = ap.parse_args(argv)
-    study = load_study(HERE / "section_4_1.toml")
-    if args.max_steps is not None:
-        for r in study.runs:
-            r.case["propagation"]["max_steps"] = min(args.max_steps, r.case["propagation"].get("max_steps", 40))
-    summaries = run_study(study, args.out, args.workers)
-    rows = {r["run"]: r for r in io.read_table(args.out / "study.csv")}
-    if (args.out / "base" / "field.png").exists():
-        shutil.copyfile(args.out / "base" / "field.png", args.out / "fig13_path_sigma_y.png")
+    study, summaries, rows, out = run_demo(HERE / "section_4_1.toml", argv, __doc__.splitlines()[0])
+    if (out / "base" / "field.png").exists():
+        shutil.copyfile(out / "base" / "field.png", out / "fig13_path_sigma_y.png")
     found = trends(rows)
-    io.write_json(args.out / "trends.json", found)
+    io.write_json(out / "trends.json", found)
     for t in found:
         print(f"{'holds' if t['holds'] else 'DOES NOT HOLD'}: {t['trend']}  "
               + json.dumps({k: v for k, v in t.items() if k not in ("trend", "holds")}))
     failed = [r.name for r, s in zip(study.runs, summaries) if s.get("status") != "completed"]
-    print(f"{len(study.runs) - len(failed)} of {len(study.runs)} runs completed; results in {args.out}")
+    print(f"{len(study.runs) - len(failed)} of {len(study.runs)} runs completed; results in {out}")
     if failed:
         print(f"failed: {', '.join(failed)}", file=sys.stderr)
         raise SystemExit(1)

@@ -212,6 +212,29 @@ def run_study(study: Study, out: Path, workers: int | None = None, progress: boo
     return comm.bcast(summaries, root=0) if mpi else summaries
 
 
+def run_demo(path: Path, argv=None, description: str = "") -> tuple[Study, list[dict], dict[str, dict], Path]:
+    """The command line of a study demo (``--out``, default results/<study name>;
+    ``--workers``; ``--max-steps`` N, fewer steps per run for a smoke test): runs (or
+    resumes) the study of ``path``; returns (study, summaries, the rows of study.csv by
+    run, the output folder)."""
+    import argparse
+
+    from dolfrac import io
+
+    study = load_study(path)
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--out", type=Path, default=Path("results") / study.name)
+    ap.add_argument("--workers", type=int, default=None, help="runs at once (default: the cores)")
+    ap.add_argument("--max-steps", type=int, default=None, help="fewer steps per run (smoke test)")
+    args = ap.parse_args(argv)
+    if args.max_steps is not None:
+        for r in study.runs:
+            r.case["propagation"]["max_steps"] = min(args.max_steps, r.case["propagation"].get("max_steps", 40))
+    summaries = run_study(study, args.out, args.workers)
+    rows = {r["run"]: r for r in io.read_table(args.out / "study.csv")}
+    return study, summaries, rows, args.out
+
+
 def _run_pool(study: Study, out: Path, todo: dict, workers: int, progress: bool) -> None:
     """The runs ``todo`` (name → (run, restart state)) in ``workers`` spawned processes."""
     import multiprocessing as mp
