@@ -970,7 +970,9 @@ class Propagation(_Section):
     dimensionless toughness K_m ≥ 4 (toughness-dominated). ``start``: from the
     closed initial HF at t = 0, or ``"moving"``, from the initial HF already
     propagating as the M-vertex KGD of its length (``hydraulic.moving_start``).
-    ``stop_past_cavities``: end the run once every active tip lies beyond every
+    ``reinitiate`` (quasi-static runs): a tip that runs into a cavity starts a new crack
+    on the cavity's wall where the hoop stress is largest, if it exceeds ``[material]
+    T0`` (``driver.loop._reinitiate``). ``stop_past_cavities``: end the run once every active tip lies beyond every
     cavity along its direction of growth (``propagation.past_cavities``). ``dt_tol``:
     how close to critical (|ratio − 1|) a step's tips are brought; ``dt_growth``: the
     largest ratio of a step's Δt to the previous one (a sub-critical step at that
@@ -983,6 +985,7 @@ class Propagation(_Section):
     tip_distance: Annotated[Num, Field(gt=0)] = 2.0
     start: Literal["closed", "moving"] = "closed"
     stop_past_cavities: StrictBool = False
+    reinitiate: StrictBool = False
     dt_tol: Annotated[Num, Field(gt=0, lt=1)] = 0.003
     dt_growth: Annotated[Num, Field(gt=1)] = 4.0
 
@@ -1472,6 +1475,10 @@ class Case(_Section):
         if kind == "hydraulic" and self.fluid is None:
             issues.append((("fluid",), "required for kind = 'hydraulic' "
                                        "(a [fluid] table with `mu` and `Q_inj`)"))
+        if self.propagation is not None and self.propagation.reinitiate and kind != "propagation":
+            issues.append((("propagation", "reinitiate"), "only for kind = 'propagation' (quasi-static): in a "
+                                                          "fluid-driven run the fluid would first fill the cavity, "
+                                                          "which is not modelled"))
         if self.fluid is not None and self.fluid.Q_inj is not None and self.injection:
             issues.append((("fluid", "Q_inj"), "give [[injection]] tables or [fluid] Q_inj, not both"))
         if self.stage:
@@ -1702,8 +1709,9 @@ def _state_crack_issues(case: Case, k: int, crack) -> list:
         if not isinstance(crack[key], bool):
             issues.append((loc + (key,), f"must be true or false (got {_show(crack[key])})"))
     staged = case.kind == "hydraulic" and any(st.crack == k for st in case.stage)
-    kinds = (case.crack[k].kind, "PF") if staged else (case.crack[k].kind,)  # a stage's fracture is propped
-    if case.kind == "hydraulic" and case.fluid.fill_natural_fractures and case.crack[k].kind == "NF":
+    own = case.crack[k].kind if k < len(case.crack) else "HF"  # a re-initiated crack is an HF
+    kinds = (own, "PF") if staged else (own,)  # a stage's fracture is propped
+    if case.kind == "hydraulic" and case.fluid.fill_natural_fractures and own == "NF":
         kinds += ("HF",)  # the fluid entered it
     if crack["kind"] not in kinds:
         issues.append((loc + ("kind",), f"must be {' or '.join(map(repr, kinds))}, the kind of crack[{k}] "
@@ -1716,18 +1724,19 @@ def _state_crack_issues(case: Case, k: int, crack) -> list:
     return issues
 
 
-def _penetrated_issues(case: Case, penetrated) -> list:
-    """Problems of the ``penetrated`` list [[crack, end, cavity], ...] of a restart state."""
+def _penetrated_issues(case: Case, penetrated, n_cracks: int) -> list:
+    """Problems of the ``penetrated`` list [[crack, end, cavity], ...] of a restart state
+    with ``n_cracks`` cracks."""
     if not isinstance(penetrated, list):
         return [(("penetrated",), f"must be an array of [crack, end, cavity] (got {_show(penetrated)})")]
     issues = []
     for i, item in enumerate(penetrated):
         ok = (isinstance(item, list) and len(item) == 3 and all(map(_is_int, item))
-              and 0 <= item[0] < len(case.crack) and item[1] in (0, -1)
+              and 0 <= item[0] < n_cracks and item[1] in (0, -1)
               and 0 <= item[2] < len(case.cavity))
         if not ok:
             issues.append((("penetrated", i), f"must be [crack index, end 0 or -1, cavity index] "
-                                              f"of the case's {len(case.crack)} cracks and "
+                                              f"of the state's {n_cracks} cracks and the case's "
                                               f"{len(case.cavity)} cavities (got {_show(item)})"))
     return issues
 
@@ -1759,13 +1768,15 @@ def validate_state(case: Case, data) -> None:
         issues.append((("step",), f"must be an integer from 0 to propagation.max_steps = "
                                   f"{max_steps} (got {_show(step)})"))
     cracks = data["cracks"]
-    if not (isinstance(cracks, list) and len(cracks) == len(case.crack)):
+    more = case.kind == "propagation" and case.propagation.reinitiate  # re-initiated cracks follow the case's
+    if not (isinstance(cracks, list) and (len(cracks) >= len(case.crack) if more else len(cracks) == len(case.crack))):
         issues.append((("cracks",), f"must be an array of {len(case.crack)} cracks, one per "
-                                    f"crack of the case (got {_show(cracks)})"))
+                                    f"crack of the case{' (then the re-initiated ones)' if more else ''} "
+                                    f"(got {_show(cracks)})"))
     else:
         for k, crack in enumerate(cracks):
             issues += _state_crack_issues(case, k, crack)
-    issues += _penetrated_issues(case, data["penetrated"])
+    issues += _penetrated_issues(case, data["penetrated"], len(cracks) if isinstance(cracks, list) else 0)
     if issues:
         raise fail(issues)
 

@@ -227,6 +227,13 @@ def test_cavities_must_not_overlap():
     assert "cavity[0]: give either `radius`" in msg
 
 
+def test_reinitiation_is_for_quasi_static_runs():
+    msg = error_of(edited(base_case, lambda d: d["propagation"].update(reinitiate=True)))
+    assert "propagation.reinitiate: only for kind = 'propagation' (quasi-static)" in msg
+    msg = error_of(edited(base_case, lambda d: d["fluid"].update(fill_natural_fractures="yes")))
+    assert "fluid.fill_natural_fractures" in msg
+
+
 def test_hydraulic_case_needs_fluid_and_propagation():
     msg = error_of(edited(base_case, lambda d: d.pop("fluid")))
     assert "fluid: required for kind = 'hydraulic'" in msg

@@ -2,13 +2,14 @@
 crack entering the cavity (paper Section 3) and exact restarts."""
 
 import csv
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import dolfrac  # noqa: F401
-from dolfrac import driver
+from dolfrac import driver, io
 from dolfrac.propagation import advance as adv
 from dolfrac.case import load_case, parse_case
 
@@ -138,3 +139,36 @@ def test_past_cavities():
     assert not adv.past_cavities(right, cav) and adv.past_cavities(left, cav)
     beyond = Tip(np.array([1.8, 0.6]), np.array([1.0, 0.0]), 0, -1)
     assert adv.past_cavities(beyond, cav)
+
+
+def test_reinitiation_from_the_cavity_wall(panel, tmp_path):
+    """``[propagation] reinitiate``: the panel's crack, restarted before the step in which
+    it runs into the cavity, starts a new crack on the far side of the cavity wall (where
+    the tension panel's hoop stress concentrates, not at the mouth it entered by), along
+    the wall's normal, which then grows on; the attempt is in reinitiations.csv."""
+    case, out, s = panel
+    n = s["steps"]
+    again = tmp_path / "again"
+    shutil.copytree(out, again)
+    case = case.model_copy(update={"propagation": case.propagation.model_copy(update={"reinitiate": True,
+                                                                                      "max_steps": n + 3})})
+    s2 = driver.run_case(case, again, restart=again / "steps" / f"state_{n - 1:04d}.json", progress=False)
+    (r,) = s2["reinitiations"]
+    print(f"\nre-initiated at ({r['x']:.3f}, {r['y']:.3f}) m, normal {r['normal_deg']:.1f}°, σ̄_tt = {r['sigma_tt']:.4g} "
+          f"Pa, K_trial = {r['K_trial']:.4g}; {s2['stop_reason']}")
+    assert (r["step"], r["crack"], r["cavity"], r["new_crack"]) == (n, 0, 0, 1) and r["sigma_tt"] > 0
+    assert abs(r["normal_deg"]) < 30.0  # the far side: the panel pulls along y, the crack came from the left
+    tips = {(t["crack"], t["end"]): t for t in s2["tips"]}
+    assert tips[(0, 1)]["state"] == "penetrated" and tips[(1, 0)]["state"] == "penetrated"
+    cav = case.cavity[0]
+    new_tip = np.array(tips[(1, 1)]["position"])
+    assert tips[(1, 1)]["state"] == "active"
+    assert np.hypot(*(new_tip - cav.center)) > cav.radius + 2.5 * case.propagation.increment  # it grew
+    assert io.read_table(again / "reinitiations.csv")[0]["new_crack"] == 1
+    # a restart after the re-initiation reads the new crack back and writes the same rows
+    third = tmp_path / "third"
+    shutil.copytree(again, third)
+    s3 = driver.run_case(case, third, restart=third / "steps" / f"state_{n + 1:04d}.json", progress=False)
+    assert s3["tips"] == s2["tips"]
+    for name in ("tips.csv", "reinitiations.csv"):
+        assert (third / name).read_text() == (again / name).read_text(), name

@@ -100,7 +100,7 @@ def run_case(case, out_dir: Path, restart: Path | None = None, progress: bool = 
     # a restart writes its own ParaView series (the first one may hold later steps)
     writer = dio.FieldWriter(out_dir, setup.model, name=f"fields_restart_{start:04d}" if restart else "fields") \
         if case.output.xdmf else None
-    rec = lp.Recorder(out_dir, setup, strategy, writer, comm, lp.previous_rows(out_dir, start) if restart else ([], [], []))
+    rec = lp.Recorder(out_dir, setup, strategy, writer, comm, lp.previous_rows(out_dir, start) if restart else ([], [], [], []))
     summary = {"case": case.name, "kind": case.kind, "status": "running", "steps": start,
                "cells": setup.model.md.mesh.topology.index_map(2).size_global,
                "restart_from": start if restart else None, **fields}
@@ -145,6 +145,8 @@ def _summarise(summary: dict, setup: Setup, strategy, rec: lp.Recorder, timer: T
     summary["tips"] = [{"crack": k, "end": e, "position": (c.points[0] if e == 0 else c.points[-1]).tolist(),
                         "state": c.state[e]} for k, c in enumerate(geo.cracks) for e in (0, 1)
                        if c.state[e] != "none"]
+    if setup.reinitiate:
+        summary["reinitiations"] = rec.reinitiation_rows
     summary["junctions"] = {"decisions": rec.junction_rows,
                             "final": [{"kind": j.kind, "main": j.main, "branch": j.branch, "point": list(j.point)}
                                       for j in geo.junctions()]}

@@ -41,20 +41,24 @@ from dolfrac.solver import SolveError
 STATE_VERSION = 2
 ARRESTED = (" (an arrested tip ends on a natural fracture, a T-junction: the extended Renshaw–Pollard decision "
             "is in junctions.csv)")
+NOT_REINITIATED = " (no crack re-initiated on the cavity wall: see reinitiations.csv)"
+REINITIATION_SAMPLES = 360  # wall points tried per cavity
+REINITIATION_NODES = 8  # Gauss–Chebyshev points along each trial crack
+REINITIATION_CLEARANCE = 2.0  # wall points nearer than this many increments to a crack are not tried
 
 
 class Recorder:
     """The outputs of a run: rows kept in memory (``tip_rows``, ``step_rows``,
-    ``junction_rows``: the crossing decisions) and, with an output folder, tips.csv,
-    pressure.csv, junctions.csv, steps/sifs_XXXX.csv, steps/contact_XXXX.csv
+    ``junction_rows``: the crossing decisions, ``reinitiation_rows``) and, with an output
+    folder, tips.csv, pressure.csv, junctions.csv, reinitiations.csv, steps/sifs_XXXX.csv, steps/contact_XXXX.csv
     (the contact state of every crack facet with contact, ``io.contact_rows``), the probes
     of the set-up (steps/probes_XXXX.csv, ``dolfrac.probes``), the ParaView series and the
     restart states, written by rank 0 of the run's ``comm``."""
 
     def __init__(self, out_dir: Path | None, setup: Setup, strategy, writer=None, comm=MPI.COMM_WORLD,
-                 previous: tuple[list, list, list] = ([], [], [])):
+                 previous: tuple[list, ...] = ([], [], [], [])):
         self.out, self.setup, self.strategy, self.writer, self.comm = out_dir, setup, strategy, writer, comm
-        self.tip_rows, self.step_rows, self.junction_rows = (list(p) for p in previous)
+        self.tip_rows, self.step_rows, self.junction_rows, self.reinitiation_rows = (list(p) for p in previous)
         self.last: Solved | None = None
 
     def step(self, s: Solved, lengths: np.ndarray, corrections: int, timer: Timer) -> None:
@@ -100,10 +104,18 @@ class Recorder:
     def decision(self, d) -> None:
         """Record a crossing decision (``crossing.Decision``) and rewrite junctions.csv."""
         self.junction_rows.append(d.row())
+        self._write("junctions.csv", self.junction_rows)
+
+    def reinitiation(self, row: dict) -> None:
+        """Record a re-initiation attempt (``_reinitiate``) and rewrite reinitiations.csv."""
+        self.reinitiation_rows.append(row)
+        self._write("reinitiations.csv", self.reinitiation_rows)
+
+    def _write(self, name: str, rows: list[dict]) -> None:
         if self.out is not None:
             from dolfrac import io as dio
 
-            dio.write_table(self.out / "junctions.csv", self.junction_rows, self.comm)
+            dio.write_table(self.out / name, rows, self.comm)
 
     def save_state(self, step: int, kinks: dict, corrections: int) -> None:
         """The restart state of step ``step`` (what it starts from)."""
@@ -146,6 +158,7 @@ def load_state(path: Path, setup: Setup, strategy, comm=MPI.COMM_WORLD) -> tuple
         raise RunError(f"--restart: {path} was written by a run on {data['ranks']} MPI ranks; restart it on as "
                        f"many (this run has {comm.size})")
     load_geometry(path, setup.geometry)
+    setup.initial += [c.points[:2].copy() for c in setup.geometry.cracks[len(setup.initial):]]  # re-initiated
     npz = Path(path).with_suffix(".npz")
     arrays = dict(np.load(npz)) if npz.exists() else {}
     strategy.restore(data["strategy"], arrays, setup)
@@ -165,6 +178,9 @@ def loop(setup: Setup, strategy, recorder: Recorder, timer: Timer | None = None,
     recorder.save_state(step, kinks, corrections)
     while True:
         s = strategy.solve(geo, step)
+        if setup.reinitiate and _reinitiate(setup, s, recorder):
+            s.destroy()
+            s = strategy.solve(geo, step)
         if kinks:
             turned = adv.local_symmetry(geo, s.es.tips, s.sifs, kinks, setup.obstacles, s.es.tip_h)
             if turned:
@@ -228,6 +244,66 @@ def _crossing(setup: Setup, s: Solved, recorder: Recorder):
     return cross
 
 
+def _reinitiate(setup: Setup, s: Solved, recorder: Recorder) -> bool:
+    """``[propagation] reinitiate``: for each crack end that ran into a cavity (since the
+    last attempt: not a mouth of the case's cracks nor of a re-initiated one), a new crack
+    starts on that cavity's wall where a trial crack would open most in the solved step
+    ``s`` (the first one with the crack inside the cavity, so that the stress is that of
+    the crack through the cavity, not of its tip next to the wall). Returns whether a crack
+    was added (the step is then solved again).
+
+    A trial crack of length L (the increment) along the wall's outward normal n at each of
+    ``REINITIATION_SAMPLES`` wall points sees the hoop stress σ_tt = t·λσ·t of ``s``
+    (recovered: ``stress_at``) along its line; its K ≈ 1.1215 √(πL) σ̄, σ̄ the mean of σ_tt
+    over the Gauss–Chebyshev points x = |cos((2m − 1)π/2M)| L of the line (the edge
+    crack's weight 2/√(πL)/√(1 − x²/L²); exact for a uniform stress). Wall points nearer
+    than ``REINITIATION_CLEARANCE`` increments to a crack are not tried (the mouth the crack
+    entered by, earlier re-initiations). The new crack starts at the largest σ̄ if σ̄
+    exceeds the rock's tensile strength T0 (``[material] T0``, default 0: any tension):
+    one increment into the rock, its mouth inside the cavity (penetrated), no face load.
+    Every attempt is a row of reinitiations.csv (summary.json). Collective."""
+    from dolfrac.models.elastic import cell_stresses, stress_at
+    from dolfrac.xfem.geometry import Crack
+
+    geo = setup.geometry
+    done = {(int(r["crack"]), int(r["end"])) for r in recorder.reinitiation_rows}
+    done |= {(int(r["new_crack"]), 0) for r in recorder.reinitiation_rows}
+    todo = [key for key in sorted(geo.penetrated) if key not in done and key not in setup.mouths]
+    if not todo:
+        return False
+    model, da = setup.model, setup.increment
+    lam = s.record.get("load_factor", 1.0) if isinstance(s.record, dict) else 1.0
+    lam = lam if np.isfinite(lam) else 1.0
+    samples = tuple(np.concatenate(s.es.comm.allgather(a)) for a in cell_stresses(model, s.state))
+    xi = np.abs(np.cos((2 * np.arange(1, REINITIATION_NODES + 1) - 1) * np.pi / (2 * REINITIATION_NODES)))
+    added = False
+    for k, end in todo:
+        j = geo.penetrated[(k, end)]
+        cav = geo.cavities[j]
+        x, n = cav.boundary(np.linspace(0.0, 2 * np.pi, REINITIATION_SAMPLES, endpoint=False))
+        pts = x[:, None, :] + (xi[None, :, None] * da) * n[:, None, :]  # (wall points, nodes, 2)
+        sig = lam * stress_at(model, s.state, pts.reshape(-1, 2), samples).reshape(len(x), len(xi), 2, 2)
+        tang = np.stack([-n[:, 1], n[:, 0]], axis=1)
+        hoop = np.einsum("ni,nmij,nj->nm", tang, sig, tang).mean(axis=1)
+        near = np.min([np.abs(c.signed_distance(x)) for c in geo.cracks], axis=0) < REINITIATION_CLEARANCE * da
+        hoop[near | np.isnan(hoop)] = -np.inf
+        i = int(np.argmax(hoop))
+        row = {"step": s.step, "crack": k, "end": end, "cavity": j, "x": float(x[i, 0]), "y": float(x[i, 1]),
+               "normal_deg": float(np.degrees(np.arctan2(n[i, 1], n[i, 0]))), "sigma_tt": float(hoop[i]),
+               "K_trial": float(1.1215 * np.sqrt(np.pi * da) * hoop[i]), "T0": setup.tensile_strength,
+               "new_crack": -1}
+        if hoop[i] > setup.tensile_strength:
+            inside = min(0.25 * da, 0.5 * min(cav.A, cav.B))
+            geo.cracks.append(Crack(np.array([x[i] - inside * n[i], x[i] + da * n[i]]), tip_start=False,
+                                    kind="HF", state=["penetrated", "active"]))
+            row["new_crack"] = len(geo.cracks) - 1
+            geo.penetrated[(row["new_crack"], 0)] = j
+            setup.initial.append(geo.cracks[-1].points.copy())
+            added = True
+        recorder.reinitiation(row)
+    return added
+
+
 def _timings(timer: Timer, s: Solved) -> None:
     timer.add_all(s.es.timings)
     timer.add_all(s.state.problem.timings)
@@ -249,24 +325,25 @@ def _stop(setup: Setup, s: Solved, step: int, on_step) -> str | None:
             return "static solve" if setup.max_steps == 0 else "no crack tip"
         counts = {x: states.count(x) for x in sorted(set(states))}
         return "no active tip: " + ", ".join(f"{n} {x}" for x, n in counts.items()) + \
-            (ARRESTED if "arrested" in counts else "")
+            (ARRESTED if "arrested" in counts else "") + \
+            (NOT_REINITIATED if setup.reinitiate and "penetrated" in counts else "")
     if step >= setup.max_steps:
         return "static solve" if setup.max_steps == 0 else f"step limit ({setup.max_steps})"
     return None
 
 
-def previous_rows(out_dir: Path, step: int) -> tuple[list[dict], list[dict], list[dict]]:
-    """The tips.csv, pressure.csv and junctions.csv rows of steps < ``step`` (a restart
-    recomputes ``step``)."""
+def previous_rows(out_dir: Path, step: int) -> tuple[list[dict], ...]:
+    """The tips.csv, pressure.csv, junctions.csv and reinitiations.csv rows of steps <
+    ``step`` (a restart recomputes ``step``)."""
     out = []
-    for name in ("tips.csv", "pressure.csv", "junctions.csv"):
+    for name in ("tips.csv", "pressure.csv", "junctions.csv", "reinitiations.csv"):
         path = out_dir / name
         rows = []
         if path.exists():
             with open(path) as f:
                 rows = [r for r in csv.DictReader(f) if int(r["step"]) < step]
         out.append(rows)
-    return out[0], out[1], out[2]
+    return tuple(out)
 
 
 def failure(exc: SolveError, recorder: Recorder, out_dir) -> str:

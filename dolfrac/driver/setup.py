@@ -56,11 +56,15 @@ class Setup:
     max_steps: int = 0
     probes: tuple = ()
     initial: list = field(default_factory=list)  # the crack polylines the run started from (m)
-    tensile_strength: float = 0.0  # T0 of the rock (Pa), for the HF–NF crossing criterion
+    tensile_strength: float = 0.0  # T0 of the rock (Pa), for the HF–NF crossing criterion and re-initiation
+    reinitiate: bool = False  # a crack that entered a cavity starts a new one on its wall (``loop._reinitiate``)
+    mouths: set = field(default_factory=set)  # the (crack, end) in a cavity from the start (not entered)
 
     def __post_init__(self):
         if not self.initial:
             self.initial = [c.points.copy() for c in self.geometry.cracks]
+        if not self.mouths:
+            self.mouths = set(self.geometry.penetrated)
 
 
 def _inside(p, bounds, holes, tol=1e-12) -> bool:
@@ -143,7 +147,7 @@ def build(case, comm=MPI.COMM_WORLD, timer: Timer | None = None, md=None) -> Set
     model.contact = ContactLaws(nf, hf_contact(case, model))
     return Setup(model, geo, obstacles,
                  p.increment if p else 0.0, p.max_steps if (p and case.kind != "static") else 0,
-                 Probe.from_case(case), tensile_strength=case.material.T0)
+                 Probe.from_case(case), tensile_strength=case.material.T0, reinitiate=bool(p and p.reinitiate))
 
 
 def nf_contact(case) -> dict[int, ContactParameters]:

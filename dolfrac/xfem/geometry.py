@@ -214,6 +214,15 @@ class Cavity:
         d = np.asarray(x, float) - self.center
         return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
 
+    def boundary(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Points (n, 2) of the boundary at the parameters t (n,) (rad: (A cos t, B sin t)
+        in the cavity frame) and the outward unit normals there (n, 2)."""
+        c, s = np.cos(self.angle), np.sin(self.angle)
+        R = np.array([[c, -s], [s, c]])
+        local = np.stack([self.A * np.cos(t), self.B * np.sin(t)], axis=1)
+        n = np.stack([np.cos(t) / self.A, np.sin(t) / self.B], axis=1) @ R.T
+        return self.center + local @ R.T, n / np.linalg.norm(n, axis=1)[:, None]
+
     def levelset(self, x: np.ndarray) -> np.ndarray:
         """χ(x) = min(A, B)·(√((x'/A)² + (y'/B)²) − 1): negative inside, zero on the
         boundary, the signed distance for a circle (m)."""
