@@ -127,16 +127,17 @@ class FluidState:
         return float(self.samples[k][1].sum()) if k in self.samples else 0.0
 
     def arrival(self, k: int, sigma: np.ndarray, t_new: float, front_new: dict) -> np.ndarray:
-        """t0(σ) on crack k: when the fluid front passed σ (0 inside the initial crack);
-        the front moves at constant speed during the current step to ``front_new``
-        (before the first entry of the history: its time, the time the crack filled)."""
+        """t0(σ) on crack k: when the fluid front passed σ;
+        the front moves at constant speed during the current step to ``front_new``.
+        Inside the first entry of the history: 0 (the initial crack, there from the start
+        of pumping, also in a moving start), or the time a natural fracture filled."""
         t0 = np.zeros_like(sigma)
         for e in (0, 1):
             hist = self.fronts[(k, e)]
             ts = np.array([h[0] for h in hist] + [t_new])
             ss = np.abs(np.array([h[1] for h in hist] + [front_new[(k, e)]]))
             side = sigma < 0 if e == 0 else sigma >= 0
-            t0[side] = np.interp(np.abs(sigma[side]), ss, ts, left=ts[0], right=t_new)
+            t0[side] = np.interp(np.abs(sigma[side]), ss, ts, left=ts[0] if k in self.joined else 0.0, right=t_new)
         return t0
 
     def to_json(self) -> dict:
