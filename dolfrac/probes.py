@@ -99,13 +99,9 @@ def sample(model: ElasticModel, state: State, probes, step: int) -> list[dict]:
     them). Units: m, Pa."""
     if not probes:
         return []
-    es = state.es
     x = np.concatenate([p.points for p in probes])
     u = displacement(state, x)
-    # the cell samples of every rank: the recovered stress is then that of the serial run
-    # (a rank's own samples alone would give another fit near its partition boundary)
-    samples = tuple(np.concatenate(es.comm.allgather(a)) for a in cell_stresses(model, state))
-    sig = stress_at(model, state, x, samples)
+    sig = stress_at(model, state, x, cell_stresses(model, state, gathered=True))
     rows, i = [], 0
     for p in probes:
         s = np.linalg.norm(p.points - p.points[0], axis=1)

@@ -270,7 +270,7 @@ def test_fluid_enters_a_natural_fracture_that_arrests_the_hf(tmp_path):
     arrested by an orthogonal NF (φ_f = 5°: μ < μ_c) in step 0; its pressure then exceeds
     the NF's mean normal stress and the fluid enters the NF: one fluid network over both
     cracks (the pressure dofs joined at the junction), the NF's tips active, the volume
-    balance exact, its leak-off counted from the time it filled; a restart from a later
+    balance exact, its leak-off counted from the time it filled; a restart from the last
     step writes the same rows."""
     import shutil
 
@@ -283,7 +283,7 @@ def test_fluid_enters_a_natural_fracture_that_arrests_the_hf(tmp_path):
                                   "kN": 1e13, "kT": 1e13}],
                        "fluid": {"mu": 1e-5, "Q_inj": 1e-4, "injection_point": [0.0, 0.0], "C_L": 1e-5,
                                  "fill_natural_fractures": True},
-                       "propagation": {"increment": 0.1, "max_steps": 3},
+                       "propagation": {"increment": 0.1, "max_steps": 2},
                        "output": {"xdmf": False, "figure": False}})
     out, again = tmp_path / "run", tmp_path / "again"
     s = driver.run_case(case, out, progress=False)

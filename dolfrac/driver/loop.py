@@ -219,11 +219,10 @@ def _crossing(setup: Setup, s: Solved, recorder: Recorder):
     from dolfrac.xfem.geometry import MIN_JUNCTION_DEG, segment_direction
 
     model = setup.model
-    lam = s.record.get("load_factor", 1.0) if isinstance(s.record, dict) else 1.0
+    lam = _load_factor(s)
 
     def cross(t: int, x: np.ndarray, d: np.ndarray, k: int) -> bool:
-        samples = tuple(np.concatenate(s.es.comm.allgather(a)) for a in cell_stresses(model, s.state))
-        sigma = stress_at(model, s.state, x[None], samples)[0]
+        sigma = stress_at(model, s.state, x[None], cell_stresses(model, s.state, gathered=True))[0]
         other = setup.geometry.cracks[k]
         tip, sif = s.es.tips[t], s.sifs[t]
         # a natural fracture's law, a propped fracture's HF contact law; a fluid-filled HF
@@ -231,8 +230,7 @@ def _crossing(setup: Setup, s: Solved, recorder: Recorder):
         law = model.contact.nf.get(k, model.contact.hf) if other.kind != "HF" else None
         mu, c_f = (float(np.tan(law.phi_f)), law.c_f) if law is not None else (0.0, 0.0)
         dec = decide(s.step, tip, x, d, k, segment_direction(other, x), sigma, sif["T"],
-                     model.face_pressure(s.state, tip), lam if np.isfinite(lam) else 1.0, mu, c_f,
-                     setup.tensile_strength)
+                     model.face_pressure(s.state, tip), lam, mu, c_f, setup.tensile_strength)
         recorder.decision(dec)
         angle = 90.0 - abs(dec.beta_deg - 90.0)
         if angle < MIN_JUNCTION_DEG:
@@ -242,6 +240,13 @@ def _crossing(setup: Setup, s: Solved, recorder: Recorder):
         return dec.decision == "cross"
 
     return cross
+
+
+def _load_factor(s: Solved) -> float:
+    """The load factor λ of a quasi-static step (1 for a fluid-driven one, or where the
+    step had none that is finite)."""
+    lam = s.record.get("load_factor", 1.0) if isinstance(s.record, dict) else 1.0
+    return float(lam) if np.isfinite(lam) else 1.0
 
 
 def _reinitiate(setup: Setup, s: Solved, recorder: Recorder) -> bool:
@@ -271,10 +276,8 @@ def _reinitiate(setup: Setup, s: Solved, recorder: Recorder) -> bool:
     todo = [key for key in sorted(geo.penetrated) if key not in done and key not in setup.mouths]
     if not todo:
         return False
-    model, da = setup.model, setup.increment
-    lam = s.record.get("load_factor", 1.0) if isinstance(s.record, dict) else 1.0
-    lam = lam if np.isfinite(lam) else 1.0
-    samples = tuple(np.concatenate(s.es.comm.allgather(a)) for a in cell_stresses(model, s.state))
+    model, da, lam = setup.model, setup.increment, _load_factor(s)
+    samples = cell_stresses(model, s.state, gathered=True)
     xi = np.abs(np.cos((2 * np.arange(1, REINITIATION_NODES + 1) - 1) * np.pi / (2 * REINITIATION_NODES)))
     added = False
     for k, end in todo:

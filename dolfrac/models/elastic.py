@@ -393,11 +393,14 @@ def cut_stresses(state: State) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return cent, law_stress(state.sigma_cut, cm, np.arange(nc, dtype=np.int32), g), np.abs(cut.triangle_area(vx))
 
 
-def cell_stresses(model: ElasticModel, state: State):
+def cell_stresses(model: ElasticModel, state: State, gathered: bool = False):
     """Sample points (n, 2), stresses (n, 2, 2) (Pa) and cell sizes √(2·area) (m):
     one sample per standard-region background cell (its centroid), per cut sub-cell
     with enrichment, and per cavity-cut cell without enrichment (its field is linear
-    over the whole parent: one sample at the centroid of its solid part)."""
+    over the whole parent: one sample at the centroid of its solid part). ``gathered``:
+    the samples of every rank, on every rank (collective), so that ``stress_at`` gives
+    the serial run's fit anywhere (a rank's own samples alone would give another fit
+    near its partition boundary)."""
     es = state.es
     cx, _, s_std = std_stresses(model, state)
     cent, s_cut, area = cut_stresses(state)
@@ -413,6 +416,8 @@ def cell_stresses(model: ElasticModel, state: State):
     sig = np.vstack([s_std, s_cut[plain][first], s_cut[~plain]])
     size = np.concatenate([np.sqrt(2 * np.abs(cut.triangle_area(cx))), size_parent[plain][first],
                            size_parent[~plain]])
+    if gathered:
+        return tuple(np.concatenate(es.comm.allgather(a)) for a in (x, sig, size))
     return x, sig, size
 
 
