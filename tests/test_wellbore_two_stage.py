@@ -98,10 +98,10 @@ def test_sigma_x_in_the_central_zone(coarse):
 def test_two_ranks_give_the_serial_run(coarse, tmp_path):
     """``mpiexec -n 2 dolfrac run`` of the coarse case file: the pressures, volumes and
     times of stage 1 as in the serial run to 1e-8, of the whole run and the paths to
-    1e-7. (Measured: stage 1 to 6e-12; from stage 2's first step, which starts from the
-    closed crack, the Δt search's last interpolation between two trials whose ratios
-    differ by ~1e-3 amplifies the ranks' ~1e-13 round-off of the tip ratio: 4.4e-8 in
-    the stored volume, 9e-9 of the domain in the tip positions.)"""
+    1e-7. (Measured: stage 1 to 1e-12; from stage 2's first step 4.1e-8 in the stored
+    volume, 9e-9 of the domain in the tip positions: the difference is born when stage 1
+    is propped, its pack equal to 1.6e-12 but the K_I of its closed, propped tips 4e-7
+    and 1.4e-3 apart at stage 2's first step; see the README.)"""
     sys.path.insert(0, str(Path(__file__).parent))
     import test_mpi
 
