@@ -277,7 +277,7 @@ def measure(n_cells: int, comm=MPI.COMM_WORLD, cold_jit: bool = True, repeat: in
         "cells": int(md.mesh.topology.index_map(2).size_global),
         "h": h,
         "ranks": comm.size,
-        "cut_cells": int(comm.allreduce(cm.topology.index_map(2).size_local, op=MPI.SUM)),
+        "cut_cells": int(comm.allreduce(int(es.imesh.own.sum()), op=MPI.SUM)),
         "dofs": int(es.columns.size_global),
         "enriched_dofs": int(es.n_enriched_global),
         "fields_per_cut_vertex": 2 * es.n_fields,

@@ -87,9 +87,11 @@ def _cut_vertices(state: State):
 
 def cut_cells(model: ElasticModel, state: State):
     """Vertices (nc, 3, 2), discontinuous vertex displacements (nc, 3, 2) and centroid
-    stresses (nc, 2, 2) of the owned sub-cells (m, m, Pa)."""
+    stresses (nc, 2, 2) of the owned sub-cells (m, m, Pa), without the copies of a
+    neighbour rank's cells (``intmesh``)."""
     _, _, x, u = _cut_vertices(state)
-    return x, u, cut_stresses(state)[1]
+    own = state.es.imesh.own
+    return x[own], u[own], cut_stresses(state)[1][own]
 
 
 def cut_displacement(state: State) -> fem.Function:
@@ -109,10 +111,12 @@ def background_stress(model: ElasticModel, state: State) -> np.ndarray:
     n = es.bg.n_owned
     out = np.full((n, 2, 2), np.nan)
     out[es.imesh.std_cells] = std_stresses(model, state)[2]
+    own = es.imesh.own
     _, sig, area = cut_stresses(state)
-    wsum = np.bincount(es.parent, area, minlength=n)
-    mean = np.stack([np.bincount(es.parent, area * s, minlength=n) for s in sig.reshape(-1, 4).T], axis=1)
-    has = np.unique(es.parent)
+    par, sig, area = es.parent[own], sig[own], area[own]
+    wsum = np.bincount(par, area, minlength=n)
+    mean = np.stack([np.bincount(par, area * s, minlength=n) for s in sig.reshape(-1, 4).T], axis=1)
+    has = np.unique(par)
     out[has] = (mean[has] / wsum[has, None]).reshape(-1, 2, 2)
     return out
 

@@ -472,6 +472,41 @@ def test_build_subcells_shares_vertices(square_cells):
     assert np.all(cnt == 2)
 
 
+@pytest.mark.parametrize("cavity", [None, Cavity(center=np.array([0.44, 0.62]), A=0.1, B=0.1)])
+def test_crack_along_a_node_row_is_all_facets(square_cells, cavity):
+    """A crack along a node row with both tips on nodes, alone or with a cavity that cuts
+    the cells on one side of it: the whole crack (to its tips) is made of sub-cell edges
+    shared by two sub-cells. Every cell that holds a tip gets a graded fan (not only the
+    first one found: the fans of the cells on either side of the crack then match), and
+    ``conform_on_cracks`` splits a neighbour at the vertices that the other side put on
+    their common edge (the cavity's bisection: measured without it, only 0.25 of the
+    0.5 m crack was shared: the rest had no second side, so no pressure, flux or contact)."""
+    cx = square_cells
+    c = Crack([[0.125, 0.5], [0.625, 0.5]])  # nodes of the 8 × 8 mesh at both ends
+    cavs = [cavity] if cavity is not None else []
+    tips = c.tips()
+    cls = cut.classify(cx, [c], cavs, tips)
+    holds_tip = np.zeros(len(cx), bool)
+    for t in tips:
+        holds_tip[cut._cells_containing(cx, t.position)] = True
+    assert holds_tip.sum() >= 6  # a node of the right-diagonal mesh is in 3 or 6 cells
+    touched = cls.piece[0] | holds_tip | (cls.cavity_cut[0] if cavs else False)
+    region = np.nonzero(touched & ~cls.inside)[0]
+    sc = cut.build_subcells(cx, region, cls, [c], cavs, tips, cut.CutOptions())
+    fans = {int(p) for p in sc.parent if np.sum(sc.parent == p) > 2}
+    assert set(np.nonzero(holds_tip)[0].tolist()) <= fans
+    sc = cut.conform_on_cracks(sc, [c], 1e-9)
+    tris = sc.x[sc.cells]
+    assert np.all(cut.triangle_area(tris) > 0)
+    np.testing.assert_allclose(np.bincount(sc.parent, cut.triangle_area(tris), minlength=len(cx))[region],
+                               cls.solid_area[region], rtol=1e-12)
+    e = np.sort(np.concatenate([sc.cells[:, [0, 1]], sc.cells[:, [1, 2]], sc.cells[:, [2, 0]]]), axis=1)
+    on = np.all([np.abs(c.signed_distance(sc.x[e[:, j]])) < 1e-12 for j in range(2)], axis=0)
+    ue, cnt = np.unique(e[on], axis=0, return_counts=True)
+    assert np.all(cnt == 2)
+    assert np.linalg.norm(sc.x[ue[:, 0]] - sc.x[ue[:, 1]], axis=1).sum() == pytest.approx(c.length, rel=1e-12)
+
+
 def test_segment_clip_fractions():
     """Length fractions of segments inside triangles (Liang–Barsky), vectorised over
     cells × segments: through, half-in, outside, along an edge (tolerance), parallel."""

@@ -403,10 +403,14 @@ def test_crack_through_nodes_along_edges(structured_solves):
     """Crack on the grid line y = 0 with both tips at nodes: non-singular, K_I right."""
     st, sifs = structured_solves(0.0)
     es = st.es
-    # the crack runs along background edges: the crack facets are whole grid edges
+    # the crack runs along background edges: the crack facets are grid edges (split by the
+    # graded tip fans next to the tips) and cover the whole crack (before the fans of every
+    # cell holding a tip, the edges next to the tips had one cell each: 1.75 of the 2 m)
     f, fx, cells = _crack_facets(es)
     L = np.linalg.norm(fx[:, 1] - fx[:, 0], axis=1)
-    np.testing.assert_allclose(L, H, rtol=1e-12)
+    whole = np.isclose(L, H, rtol=1e-12)
+    assert whole.sum() == 8 - 2 and np.all(np.abs(fx[~whole, :, 0]) >= 1.0 - H - 1e-12)
+    assert L.sum() == pytest.approx(2.0, rel=1e-12)
     np.testing.assert_allclose(fx[..., 1], 0.0, atol=1e-15)
     # the Heaviside nodes are the nodes on the crack (nodes off it have one side only)
     hx = es.bg.xn[es.enriched_nodes()["heaviside"]]
@@ -418,16 +422,6 @@ def test_crack_through_nodes_along_edges(structured_solves):
     _check_solution(st, sifs)
     h = st.problem.history
     assert h[-1] <= 1e-10 * h[0]
-
-
-@pytest.mark.xfail(strict=True, reason="tip at a node with the crack along the tip cell's edge: the graded tip fan "
-                   "(cut._graded_fan) splits that crack edge on the tip-cell side only, the neighbour across the crack "
-                   "keeps it whole, so the pieces have one cell each and _tag_cut_mesh (ncell == 2) drops them: "
-                   "the crack faces cover 1.75 m of the 2 m crack")
-def test_crack_along_edges_fully_tagged(structured_solves):
-    st, _ = structured_solves(0.0)
-    _, fx, _ = _crack_facets(st.es)
-    assert np.linalg.norm(fx[:, 1] - fx[:, 0], axis=1).sum() == pytest.approx(2.0, rel=1e-12)
 
 
 @pytest.mark.parametrize("eps", [1e-7, -1e-7])

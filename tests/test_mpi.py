@@ -224,6 +224,105 @@ def test_hydraulic_run_is_rank_independent(tmp_path, which):
             assert b[k] == pytest.approx(a[k], rel=1e-8), k
 
 
+NODE_ROW = """
+import json, sys
+import numpy as np
+from mpi4py import MPI
+import dolfrac
+import dolfinx.mesh as dmesh
+from dolfinx import graph
+from dolfrac import driver, meshing
+from dolfrac.case import parse_case
+
+case, out, along = parse_case(json.load(open(sys.argv[1]))), sys.argv[2], sys.argv[3] == "along"
+h, W, Hh = 0.1, case.mesh.params["width"] / 2, case.mesh.params["height"] / 2  # a plate centred at 0
+xs = meshing.graded_nodes(-1.5, 1.5, h, -W, W)
+ys = meshing.graded_nodes(-0.5, 0.5, h, -Hh, Hh)
+nx = len(xs) - 1
+ymid = 0.5 * (ys[:-1] + ys[1:])
+
+
+def part(comm, nparts, g, ghosting):
+    # the cells of create_rectangle are numbered row by row, two per rectangle: rank 0 owns
+    # the rows above y = 0, rank 1 those below (the partition boundary is the crack line);
+    # a cell is ghosted to the other rank if a facet neighbour is there (shared_facet)
+    n = len(g.offsets) - 1
+    row = ((comm.exscan(n) or 0) + np.arange(n)) // 2 // nx
+    own = np.where(ymid[row] > 0, 0, 1) if nparts > 1 else np.zeros(n, int)
+    every = np.concatenate(comm.allgather(own))
+    dest = [[int(own[i])] + sorted({int(every[j]) for j in g.links(i)} - {int(own[i])}) for i in range(n)]
+    off = np.cumsum([0] + [len(d) for d in dest]).astype(np.int32)
+    return graph.adjacencylist(np.concatenate(dest).astype(np.int32), off)._cpp_object
+
+
+if along:
+    rectangle = dmesh.create_rectangle
+
+    def create_rectangle(comm, pts, n, ct, **kw):
+        kw.pop("ghost_mode")
+        return rectangle(comm, pts, n, ct, partitioner=dmesh.create_cell_partitioner(
+            part, dmesh.GhostMode.shared_facet, 2), **kw)
+
+    dmesh.create_rectangle = create_rectangle
+driver.run_case(case, out, progress=False, md=meshing.tensor_mesh(xs, ys))
+"""
+
+
+def _run_node_row(tmp_path, case, partition):
+    (tmp_path / "case.json").write_text(json.dumps(case.model_dump(mode="json")))
+    for n in (1, 2):
+        proc = _run([str(MPIEXEC), "-n", str(n), sys.executable, "-c", NODE_ROW, str(tmp_path / "case.json"),
+                     str(tmp_path / f"n{n}"), partition])
+        assert proc.returncode == 0, proc.stderr[-4000:]
+    return tmp_path / "n1", tmp_path / "n2"
+
+
+@pytest.mark.parametrize("partition", ["crossing", "along"])
+def test_crack_on_a_node_row_is_rank_independent(tmp_path, partition):
+    """A pressurised crack that runs along a node row of a structured mesh, with its tips
+    on nodes (the degenerate geometry of every structured-mesh run), gives the serial
+    SIFs on 2 ranks to 1e-8, both where the default partition crosses the crack and where
+    the partition boundary is the crack line itself. Before: K_I 17 % low on 2 ranks for
+    the first (the Heaviside shift H(x_I) of a node on the crack took the sign of
+    round-off, differently per row of P: now evaluated once per node, by its owner),
+    and 0 for the second (no rank saw both faces:
+    ``intmesh`` copies the neighbour rank's cells now); serially the two tips differed
+    by 3e-5 (the fan in only one of the cells that hold a tip on a node)."""
+    _require("mpiexec")
+    case = parse_case({
+        "case": {"name": "node_row", "kind": "static"},
+        "mesh": {"generator": "plate", "params": {"width": 10.0, "height": 30.0, "h": 1.0}},
+        "material": {"E_GPa": 30.0, "nu": 0.2},
+        "bc": [{"boundary": "bottom", "type": "roller_y"}, {"type": "point_fixed", "point": [0.0, -15.0]}],
+        "crack": [{"points": [[-1.0, 0.0], [1.0, 0.0]], "pressure_MPa": 1.0}],
+        "output": {"xdmf": False, "figure": False},
+    })
+    sifs = [json.loads((d / "summary.json").read_text())["last_sifs"] for d in _run_node_row(tmp_path, case, partition)]
+    ref = 1.8159e6  # = the remote-tension K_I of demos/griffith.toml (Tada, width-corrected)
+    for a, b in zip(*sifs):
+        assert a["KI"] == pytest.approx(ref, rel=0.01)  # and a meaningful value
+        for k in ("KI", "KII"):
+            assert abs(b[k] - a[k]) <= 1e-8 * a["KI"], (k, a[k], b[k])
+    # the mesh and crack are symmetric under a half turn, the supports (a roller at the bottom only)
+    # are not: the tips differ by 9e-7 (by 3.5e-5 with the fan in one cell per tip, h = 0.05)
+    assert sifs[0][0]["KI"] == pytest.approx(sifs[0][1]["KI"], rel=5e-6)
+
+
+def test_fluid_driven_crack_along_the_partition_is_rank_independent(tmp_path):
+    """A fluid-driven crack grown by one cell a step along a node row that is the
+    partition boundary (each side on its own rank, the tips on nodes at every step):
+    the serial pressure history on 2 ranks (measured: 3e-10 relative)."""
+    _require("mpiexec")
+    case = _diagonal_case("node_row_fluid").model_dump(mode="json")
+    case["crack"][0]["points"] = [[-0.6, 0.0], [0.6, 0.0]]
+    case["propagation"].update(increment=0.1, max_steps=3)
+    rows = [io.read_table(d / "pressure.csv") for d in _run_node_row(tmp_path, parse_case(case), "along")]
+    assert len(rows[0]) == len(rows[1]) == 4
+    for a, b in zip(*rows):
+        for k in ("t", "p_inj", "w_inj", "stored"):
+            assert b[k] == pytest.approx(a[k], rel=1e-8), k
+
+
 ONE_RANK_FAILS = """
 import sys
 import dolfrac

@@ -403,10 +403,11 @@ def cell_stresses(model: ElasticModel, state: State, gathered: bool = False):
     near its partition boundary)."""
     es = state.es
     cx, _, s_std = std_stresses(model, state)
-    cent, s_cut, area = cut_stresses(state)
+    own = es.imesh.own  # not the copies of a neighbour rank's cells (``intmesh``)
+    cent, s_cut, area = (a[own] for a in cut_stresses(state))
     nc = len(cent)
-    plain = (es.cell_instance < 0).all(axis=1) if es.cell_instance.size else np.ones(nc, bool)
-    par = es.parent
+    plain = (es.cell_instance[own] < 0).all(axis=1) if es.cell_instance.size else np.ones(nc, bool)
+    par = es.parent[own]
     size_parent = np.sqrt(2 * es.cls.area[par])
     keys, inv = np.unique(par[plain], return_inverse=True)
     wsum = np.bincount(inv, area[plain])

@@ -395,8 +395,13 @@ def build_subcells(cells_x: np.ndarray, region: np.ndarray, cls: CellClassificat
     tri_list, parents = [], []
     tip_by_cell: dict[int, list] = {}
     for t, c in zip(tips, cls.tip_cell):
-        if c >= 0:
-            tip_by_cell.setdefault(c, []).append((t.position, t.normal))
+        # every cell that holds the tip gets its fan, not only ``cls.tip_cell``: a tip on a
+        # node or an edge (a structured mesh, a step of exactly one cell) is in several,
+        # and which of them came first depended on the cell order (the two tips of a
+        # symmetric crack differed by 3e-5 in K_I, and a run on 4 ranks from serial)
+        cells = set(region[_cells_containing(cells_x[region], t.position)].tolist()) | ({int(c)} if c >= 0 else set())
+        for cc in sorted(cells):
+            tip_by_cell.setdefault(cc, []).append((t.position, t.normal))
     split_by_cell: dict[int, list] = {}
     for p, crack in splits:
         _, g = crack.signed_distance_gradient(np.asarray(p, float)[None])
@@ -439,6 +444,71 @@ def build_subcells(cells_x: np.ndarray, region: np.ndarray, cls: CellClassificat
     if not keep.all():
         used, cells = np.unique(cells[keep], return_inverse=True)
         x, cells, parent = x[used], cells.reshape(-1, 3).astype(np.int64), parent[keep]
+    return SubCells(x, cells, parent)
+
+
+def join_subcells(a: SubCells, b: SubCells, tol: float) -> SubCells:
+    """The sub-cells of ``a`` then ``b`` as one triangulation: vertices closer than
+    ``tol`` (m) merged, so that sub-cells of neighbouring parents share their edge."""
+    x, inv = merge_points(np.vstack([a.x, b.x]), tol)
+    cells = inv[np.vstack([a.cells, b.cells + len(a.x)])].astype(np.int64)
+    return SubCells(x, cells, np.concatenate([a.parent, b.parent]).astype(np.int32))
+
+
+def conform_on_cracks(sub: SubCells, cracks: list[Crack], tol: float) -> SubCells:
+    """Split every sub-cell whose edge on a crack has a vertex of another sub-cell
+    strictly inside it (a hanging node), so that each crack facet has one sub-cell on
+    either side and is an interior facet of M_cut.
+
+    The graded fan of a tip that sits on a node or an edge of its cell puts vertices
+    along the cell's edges; where the crack runs along such an edge (a tip on a node
+    row of a structured mesh) the neighbour cell across it has only the edge's end
+    points, and that crack facet was lost (no pressure, flux or contact on the last
+    element behind the tip). The sub-cell is replaced by the fan of triangles from its
+    opposite vertex through the hanging vertices, in order along the edge. ``tol`` (m):
+    distance within which a vertex lies on a crack. Vertex indices are kept."""
+    x, cells, parent = sub.x, sub.cells, sub.parent
+    if not len(cells):
+        return sub
+    for crack in cracks:
+        on = np.abs(crack.signed_distance(x)) < tol
+        if on.sum() < 3:
+            continue
+        iv = np.nonzero(on)[0]
+        s_all = np.full(len(x), np.nan)
+        s_all[iv] = crack.arc_length(x[iv])
+        order = np.argsort(s_all[iv])
+        sv, vid = s_all[iv][order], iv[order]
+        out_c, out_p, keep = [], [], np.ones(len(cells), dtype=bool)
+        for j in range(3):
+            a_, b_ = cells[:, j], cells[:, (j + 1) % 3]
+            cand = np.nonzero(on[a_] & on[b_] & keep)[0]
+            lo = np.minimum(s_all[a_[cand]], s_all[b_[cand]])
+            hi = np.maximum(s_all[a_[cand]], s_all[b_[cand]])
+            i0, i1 = np.searchsorted(sv, lo + tol, "right"), np.searchsorted(sv, hi - tol, "left")
+            for c, k0, k1 in zip(cand[i1 > i0], i0[i1 > i0], i1[i1 > i0]):  # vertices of the crack inside
+                va, vb, vc = cells[c, j], cells[c, (j + 1) % 3], cells[c, (j + 2) % 3]
+                mid = 0.5 * (x[va] + x[vb])
+                if abs(crack.signed_distance(mid[None])[0]) >= tol:
+                    continue  # a chord across a kink, not along the crack
+                inner = vid[k0:k1]
+                inner = inner[(inner != va) & (inner != vb) & (inner != vc)]  # a sliver's own apex
+                # only vertices on the segment va–vb itself
+                e = x[vb] - x[va]
+                t = (x[inner] - x[va]) @ e / (e @ e)
+                inner = inner[np.linalg.norm(x[va] + t[:, None] * e - x[inner], axis=1) < tol]
+                if not len(inner):
+                    continue
+                t = (x[inner] - x[va]) @ e / (e @ e)
+                chain = np.concatenate([[va], inner[np.argsort(t)], [vb]])
+                out_c += [[vc, chain[i], chain[i + 1]] for i in range(len(chain) - 1)]
+                out_p += [parent[c]] * (len(chain) - 1)
+                keep[c] = False
+        if out_c:
+            cells = np.vstack([cells[keep], np.array(out_c, dtype=np.int64)])
+            parent = np.concatenate([parent[keep], np.array(out_p, dtype=parent.dtype)])
+            neg = triangle_area(x[cells]) < 0
+            cells[neg] = cells[neg][:, [0, 2, 1]]
     return SubCells(x, cells, parent)
 
 

@@ -10,6 +10,16 @@ quadrature. Sub-cells live on the rank that owns their parent; M_cut shares vert
 between sub-cells of one rank (so crack facets, including crack segments that run
 along a background edge, are interior facets for ``dS``) and none across ranks.
 
+Under MPI a crack can run along a background edge whose two cells are owned by
+different ranks (a crack on a node row of a structured mesh, or snapped onto an
+edge): neither rank would see both faces, and the pressure, fluid and contact terms
+of those facets would be lost (measured before this was handled: K_I 17 % low on
+2 ranks for a pressurised crack on a node row). The lower rank therefore also
+sub-divides the neighbour's cell (a ghost of the background: ``_facet_partners``)
+as *copies*: they give the crack facets on that edge their second side and carry no
+cell integral (tag ``kinds.CUT_COPY``), and the higher rank's facet there stays
+exterior and untagged, so every face is integrated once.
+
 Tags: the faces of crack k on M_cut (``kinds.face_tag(k)``), outer-boundary facets of M_cut with the background's boundary
 ids, the standard-region cells and their boundary facets on the background mesh.
 """
@@ -34,7 +44,9 @@ class IntegrationMesh:
     """The cut region as a mesh and the tags of both meshes.
 
     ``mesh``: M_cut; ``parent`` (nc,): local background cell of each sub-cell;
-    ``region``: the background cells of the cut region; ``std_cells``: the others
+    ``own`` (nc,): False on the copies of a neighbour rank's cells (module docstring),
+    whose parents are ghosts; ``region``: the owned background cells of the cut region;
+    ``std_cells``: the others
     (outside every cavity); ``crack_facets[k]`` / ``crack_facet_vertices[k]``: the
     M_cut facets on crack k and their vertices; ``facet_tags``: crack faces and outer
     boundary on M_cut; ``std_cell_tags``, ``std_facet_tags``: the standard region
@@ -43,6 +55,7 @@ class IntegrationMesh:
 
     mesh: dmesh.Mesh
     parent: np.ndarray
+    own: np.ndarray
     region: np.ndarray
     std_cells: np.ndarray
     crack_facets: dict[int, np.ndarray]
@@ -94,9 +107,24 @@ def build(bg: Background, geo: Geometry, cls: cut.CellClassification, tips: list
     region_cells = np.nonzero(region)[0]
     sub = cut.build_subcells(bg.cells_x(), region_cells, cls, geo.cracks, geo.cavities, tips, opts,
                              bg.cavity_cache, splits)
+    comm = bg.mesh.comm
+    partners = _facet_partners(bg, geo, region_cells) if comm.size > 1 else np.empty(0, np.int64)
+    if len(partners):
+        pcls = cut.classify(bg.cells_x(partners), geo.cracks, geo.cavities, tips)
+        keep = np.nonzero(~pcls.inside)[0]
+        psub = cut.build_subcells(bg.cells_x(partners), keep, pcls, geo.cracks, geo.cavities, tips, opts,
+                                  None, splits)
+        psub.parent = partners[psub.parent].astype(np.int32)
+        h = np.sqrt(np.abs(cut.triangle_area(bg.cells_x(np.concatenate([region_cells, partners])))).min())
+        sub = cut.join_subcells(sub, psub, GEOM_TOL * h * 10)
+    if len(sub.cells):
+        # the vertices of crack facets are on the crack to round-off (snapped or cut there):
+        # the merging tolerance, not the wider facet test (a crack 1e-7 h off a node row
+        # is not on it)
+        h = np.sqrt(np.abs(cut.triangle_area(bg.cells_x(np.unique(sub.parent)))).min())
+        sub = cut.conform_on_cracks(sub, geo.cracks, GEOM_TOL * h * 10)
     std_cells = np.nonzero(~region & ~cls.inside[:n])[0].astype(np.int32)
     _check_subcells(sub)
-    comm = bg.mesh.comm
     voff = comm.exscan(len(sub.x)) or 0
     el = ufl.Mesh(basix.ufl.element("Lagrange", "triangle", 1, shape=(2,)))
     cm = dmesh.create_mesh(comm, sub.cells + voff, el, sub.x, partitioner=_keep_local if comm.size > 1 else None)
@@ -105,15 +133,69 @@ def build(bg: Background, geo: Geometry, cls: cut.CellClassification, tips: list
     nc = cm.topology.index_map(2).size_local
     assert nc == len(sub.cells) and np.all((order >= 0) & (order < nc)), "cut mesh cells moved rank"
     parent = sub.parent[order]
-    crack_facets, crack_vertices, facet_tags = _crack_and_boundary_tags(bg, geo, cm, parent)
+    own = parent < n  # the copies have ghost parents
+    crack_facets, crack_vertices, facet_tags = _crack_and_boundary_tags(bg, geo, cm, parent, own)
     std_cell_tags, std_facet_tags = _standard_region_tags(bg, std_cells)
-    return IntegrationMesh(cm, parent, region_cells, std_cells, crack_facets, crack_vertices, facet_tags,
+    return IntegrationMesh(cm, parent, own, region_cells, std_cells, crack_facets, crack_vertices, facet_tags,
                            std_cell_tags, std_facet_tags)
 
 
-def _crack_and_boundary_tags(bg: Background, geo: Geometry, cm: dmesh.Mesh, parent: np.ndarray):
+def _crack_tolerance(h: np.ndarray, hmin: float) -> np.ndarray:
+    """Distance (m) within which a facet of cells of longest edge h lies on a crack: the
+    snapping of ``cut.subdivide_cell``, relative to h, and round-off."""
+    return 1.01 * cut.SNAP_TOL * h + 1e3 * GEOM_TOL * hmin
+
+
+def _facet_partners(bg: Background, geo: Geometry, region_cells: np.ndarray) -> np.ndarray:
+    """Ghost background cells (local indices) owned by a higher rank that share an edge
+    with an owned cell of the cut region, where a crack may run along that edge (its
+    ends within the crack tolerance of the crack's prolonged line, and the crack within
+    it of the edge somewhere): copied here so that the crack facets on the edge have
+    both sides on one rank (module docstring). A superset is harmless: copies carry
+    no cell integral, and only their facets on a crack against an owned sub-cell are
+    crack facets."""
+    msh = bg.mesh
+    n = bg.n_owned
+    hmin = bg.hmin  # collective
+    cim = msh.topology.index_map(2)
+    c2f = msh.topology.connectivity(2, 1).array.reshape(-1, 3)
+    f2c = msh.topology.connectivity(1, 2)
+    facets = np.unique(c2f[region_cells])
+    two = np.diff(f2c.offsets)[facets] == 2
+    facets = facets[two]
+    cells = np.stack([f2c.array[f2c.offsets[facets]], f2c.array[f2c.offsets[facets] + 1]], axis=1)
+    other = cells.max(axis=1)
+    ghost = (cells.min(axis=1) < n) & (other >= n)
+    facets, other = facets[ghost], other[ghost]
+    higher = cim.owners[other - n] > msh.comm.rank
+    facets, other = facets[higher], other[higher]
+    if not len(facets):
+        return np.empty(0, np.int64)
+    X = msh.geometry.x[:, :2]
+    fx = X[dmesh.entities_to_geometry(msh, 1, facets.astype(np.int32))]  # (m, 2, 2)
+    px = bg.cells_x(other)
+    tol = 2 * _crack_tolerance(np.max(np.linalg.norm(px - np.roll(px, 1, axis=1), axis=2), axis=1), hmin)
+    hit = np.zeros(len(facets), dtype=bool)
+    for crack in geo.cracks:
+        along = np.all([np.abs(crack.signed_distance(fx[:, j], extend=True)) < tol for j in range(2)], axis=0)
+        t = np.linspace(0.0, 1.0, 5)
+        samples = fx[:, None, 0] + t[None, :, None] * (fx[:, None, 1] - fx[:, None, 0])
+        near = (np.abs(crack.signed_distance(samples.reshape(-1, 2))).reshape(-1, 5) < tol[:, None]).any(axis=1)
+        a, b = fx[:, 0], fx[:, 1]
+        ab = b - a
+        tt = np.clip(np.einsum("mpk,mk->mp", crack.points[None] - a[:, None], ab)
+                     / np.einsum("mk,mk->m", ab, ab)[:, None], 0.0, 1.0)
+        d = np.linalg.norm(crack.points[None] - (a[:, None] + tt[..., None] * ab[:, None]), axis=2)
+        near |= (d < tol[:, None]).any(axis=1)
+        hit |= along & near
+    return np.unique(other[hit]).astype(np.int64)
+
+
+def _crack_and_boundary_tags(bg: Background, geo: Geometry, cm: dmesh.Mesh, parent: np.ndarray,
+                             own: np.ndarray):
     """Crack facets of M_cut per crack (and their vertices), and the facet tags of M_cut:
-    crack faces, and exterior facets on a tagged edge of their parent cell."""
+    crack faces (not between two copies, ``own``), and exterior facets of owned
+    sub-cells on a tagged edge of their parent cell."""
     cm.topology.create_connectivity(1, 0)
     cm.topology.create_connectivity(1, 2)
     cm.topology.create_connectivity(2, 1)
@@ -129,13 +211,13 @@ def _crack_and_boundary_tags(bg: Background, geo: Geometry, cm: dmesh.Mesh, pare
     cell0 = f2c.array[f2c.offsets[:-1]]
     par_x = bg.cells_x(parent[cell0])
     h_par = np.max(np.linalg.norm(par_x - np.roll(par_x, 1, axis=1), axis=2), axis=1)
-    tol = 1.01 * cut.SNAP_TOL * h_par + 1e3 * GEOM_TOL * bg.hmin
+    tol = _crack_tolerance(h_par, bg.hmin)
     facets, values = [], []
     crack_facets: dict[int, np.ndarray] = {}
     crack_vertices: dict[int, np.ndarray] = {}
     f2v = cm.topology.connectivity(1, 0)
-    two = ncell == 2
-    cell1 = np.where(two, f2c.array[np.minimum(f2c.offsets[:-1] + 1, len(f2c.array) - 1)], cell0)
+    cell1 = np.where(ncell == 2, f2c.array[np.minimum(f2c.offsets[:-1] + 1, len(f2c.array) - 1)], cell0)
+    two = (ncell == 2) & (own[cell0] | own[cell1])
     cent = cm.geometry.x[:, :2][cm.geometry.dofmaps[0]].mean(axis=1)
     for k, crack in enumerate(geo.cracks):
         on = (np.abs(crack.signed_distance(mid)) < tol) & (np.abs(crack.signed_distance(p0)) < tol) \
@@ -149,7 +231,7 @@ def _crack_and_boundary_tags(bg: Background, geo: Geometry, cm: dmesh.Mesh, pare
         crack_vertices[k] = np.unique(f2v.array.reshape(-1, 2)[f].ravel()) if len(f) else np.empty(0, dtype=np.int64)
         facets.append(f)
         values.append(np.full(len(f), face_tag(k), dtype=np.int32))
-    ext = np.nonzero(ncell == 1)[0]
+    ext = np.nonzero((ncell == 1) & own[cell0])[0]
     if len(ext):
         cell_of = f2c.array[f2c.offsets[ext]]
         par = parent[cell_of]

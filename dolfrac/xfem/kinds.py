@@ -26,7 +26,7 @@ import ufl
 from dolfrac.xfem import cut
 from dolfrac.xfem.background import Background
 from dolfrac.xfem.geometry import Geometry, Junction as JunctionPoint, Tip
-from dolfrac.xfem.layout import node_sum
+from dolfrac.xfem.layout import node_forward, node_sum
 
 # Tags used on both meshes (boundary ids come from meshing: 1..5).
 STD_REGION = 1
@@ -34,6 +34,8 @@ CUT_PLAIN = 1  # cut-mesh cells without branch functions (degree-2 quadrature)
 CUT_TIP = 2  # cut-mesh cells where a branch function lives (high degree)
 CUT_STD = 3  # cut-mesh cells of a parent without enriched nodes (only a cavity cuts it): u = u_std;
 #             on the background, the tag of those parents (integrated with their solid fraction)
+CUT_COPY = 4  # cut-mesh copies of a neighbour rank's cells, for the second side of crack facets on
+#              a partition edge (``intmesh``): face terms only, no cell integral
 FACE_TAG = 100  # the faces of crack k are tagged face_tag(k) = FACE_TAG + k
 
 
@@ -253,7 +255,12 @@ class TipBranch:
             if 0 <= c < ctx.bg.n_owned:
                 mark[c] = 1.0
             m = ctx.sum_over_support(mark)[:, 0] > 0
-            m |= np.linalg.norm(ctx.bg.xn - tip.position, axis=1) < TipBranch.radius(ctx, t)
+            # the disk: nodes at exactly r_e (a structured mesh and r_e = 8 h) are in it, and
+            # each node is decided by its owner (round-off in the distance must not give a
+            # ghost another answer than its owner: the space would differ across ranks)
+            d = np.linalg.norm(ctx.bg.xn - tip.position, axis=1)
+            disk = (d < TipBranch.radius(ctx, t) * (1 + 1e-9)).astype(float)[:, None]
+            m |= node_forward(ctx.bg.imap, disk)[:, 0] > 0
             out.append(m)
         return out
 

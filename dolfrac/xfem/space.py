@@ -33,8 +33,8 @@ from scipy import sparse
 from dolfrac.xfem import cut, intmesh
 from dolfrac.xfem.background import Background
 from dolfrac.xfem.geometry import Geometry
-from dolfrac.xfem.kinds import (CUT_PLAIN, CUT_STD, CUT_TIP, REGISTRY, STD_REGION, TIP_RADIUS_FACTOR, NodeContext,
-                                 face_tag)
+from dolfrac.xfem.kinds import (CUT_COPY, CUT_PLAIN, CUT_STD, CUT_TIP, REGISTRY, STD_REGION, TIP_RADIUS_FACTOR,
+                                 NodeContext, face_tag)
 from dolfrac.xfem.layout import BlockLayout, node_forward
 
 O2_MAX_FIELDS = 6  # one crack: u_std, Heaviside, four branch functions (``jit_options``)
@@ -353,7 +353,8 @@ class EnrichedSpace:
             if not s.kind.constant_per_cell:
                 tip |= on
         enriched = (self.cell_instance >= 0).any(axis=1)
-        tags = np.where(tip, CUT_TIP, np.where(enriched, CUT_PLAIN, CUT_STD)).astype(np.int32)
+        tags = np.where(tip, CUT_TIP, np.where(enriched, CUT_PLAIN, CUT_STD))
+        tags = np.where(self.imesh.own, tags, CUT_COPY).astype(np.int32)
         self.cut_cell_tags = dmesh.meshtags(cm, 2, np.arange(ncell, dtype=np.int32), tags)
         self._solid_parents(tags, vx)
         ne = max(nf - 1, 1)
@@ -436,11 +437,19 @@ class EnrichedSpace:
         for s in self.slots:
             df = s.dof_first[nodes]  # (nW, 3)
             for inst, m in zip(s.instances, s.masks):
+                # the shift F(x_I) of each node, evaluated once, by its owner: at a node on
+                # a crack (a node row) F(x_I) takes the sign of round-off in φ, which differs
+                # between batches of points; evaluated per row of P, the shifted function of
+                # one node was not one function (K_I 17 % low on 2 ranks)
+                shift = np.zeros((len(bg.xn), s.kind.n_functions))
+                mine = np.nonzero(m[:nbo])[0]
+                shift[mine] = s.kind.values(self.ctx, inst, bg.xn[mine])
+                shift = node_forward(bg.imap, shift)
                 for j in range(3):
                     sel = (df[:, j] >= 0) & m[nodes[:, j]]
                     if not sel.any():
                         continue
-                    g = s.kind.values(self.ctx, inst, bg.xn[nodes[sel, j]])  # (n, nfun)
+                    g = shift[nodes[sel, j]]  # (n, nfun)
                     for li, fld in enumerate(s.fields):
                         for k in range(2):
                             col = col_enr[df[sel, j] + 2 * li + k]
