@@ -496,11 +496,10 @@ def conform_on_cracks(sub: SubCells, cracks: list[Crack], tol: float) -> SubCell
                 # only vertices on the segment va–vb itself
                 e = x[vb] - x[va]
                 t = (x[inner] - x[va]) @ e / (e @ e)
-                inner = inner[np.linalg.norm(x[va] + t[:, None] * e - x[inner], axis=1) < tol]
-                if not len(inner):
+                on_edge = np.linalg.norm(x[va] + t[:, None] * e - x[inner], axis=1) < tol
+                if not on_edge.any():
                     continue
-                t = (x[inner] - x[va]) @ e / (e @ e)
-                chain = np.concatenate([[va], inner[np.argsort(t)], [vb]])
+                chain = np.concatenate([[va], inner[on_edge][np.argsort(t[on_edge])], [vb]])
                 out_c += [[vc, chain[i], chain[i + 1]] for i in range(len(chain) - 1)]
                 out_p += [parent[c]] * (len(chain) - 1)
                 keep[c] = False

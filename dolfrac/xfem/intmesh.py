@@ -149,11 +149,11 @@ def _crack_tolerance(h: np.ndarray, hmin: float) -> np.ndarray:
 def _facet_partners(bg: Background, geo: Geometry, region_cells: np.ndarray) -> np.ndarray:
     """Ghost background cells (local indices) owned by a higher rank that share an edge
     with an owned cell of the cut region, where a crack may run along that edge (its
-    ends within the crack tolerance of the crack's prolonged line, and the crack within
-    it of the edge somewhere): copied here so that the crack facets on the edge have
-    both sides on one rank (module docstring). A superset is harmless: copies carry
-    no cell integral, and only their facets on a crack against an owned sub-cell are
-    crack facets."""
+    ends within the crack tolerance of the crack's prolonged line, and an end of the
+    edge on the crack or an end of the crack on the edge): copied here so that the
+    crack facets on the edge have both sides on one rank (module docstring). A
+    superset is harmless: copies carry no cell integral, and only their facets on a
+    crack against an owned sub-cell are crack facets."""
     msh = bg.mesh
     n = bg.n_owned
     hmin = bg.hmin  # collective
@@ -178,9 +178,7 @@ def _facet_partners(bg: Background, geo: Geometry, region_cells: np.ndarray) -> 
     hit = np.zeros(len(facets), dtype=bool)
     for crack in geo.cracks:
         along = np.all([np.abs(crack.signed_distance(fx[:, j], extend=True)) < tol for j in range(2)], axis=0)
-        t = np.linspace(0.0, 1.0, 5)
-        samples = fx[:, None, 0] + t[None, :, None] * (fx[:, None, 1] - fx[:, None, 0])
-        near = (np.abs(crack.signed_distance(samples.reshape(-1, 2))).reshape(-1, 5) < tol[:, None]).any(axis=1)
+        near = np.any([np.abs(crack.signed_distance(fx[:, j])) < tol for j in range(2)], axis=0)
         a, b = fx[:, 0], fx[:, 1]
         ab = b - a
         tt = np.clip(np.einsum("mpk,mk->mp", crack.points[None] - a[:, None], ab)
