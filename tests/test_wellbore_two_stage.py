@@ -101,7 +101,8 @@ def test_two_ranks_give_the_serial_run(coarse, tmp_path):
     1e-7. (Measured: stage 1 to 1e-12; from stage 2's first step 4.1e-8 in the stored
     volume, 9e-9 of the domain in the tip positions: the difference is born when stage 1
     is propped, its pack equal to 1.6e-12 but the K_I of its closed, propped tips 4e-7
-    and 1.4e-3 apart at stage 2's first step; see the README.)"""
+    and 1.4e-3 apart at stage 2's first step. It scales with the contact penalty: 2.8e-9
+    with k_N / 100. See the README.)"""
     sys.path.insert(0, str(Path(__file__).parent))
     import test_mpi
 
