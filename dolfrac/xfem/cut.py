@@ -385,7 +385,7 @@ def build_subcells(cells_x: np.ndarray, region: np.ndarray, cls: CellClassificat
                    cache: CavityCache | None = None, splits=()) -> SubCells:
     """Sub-triangulate the background cells ``region`` (local indices).
 
-    ``tips``: the active tips (``levelset.Tip``), in the order of ``cls.tip_cell``;
+    ``tips``: the active tips (``levelset.Tip``);
     ``splits``: (point, crack) pairs: the cell containing the point is also cut by the
     line through it normal to the crack, so that the point is a sub-cell vertex
     (e.g. an injection point, which must be a fluid node).
@@ -394,14 +394,13 @@ def build_subcells(cells_x: np.ndarray, region: np.ndarray, cls: CellClassificat
     """
     tri_list, parents = [], []
     tip_by_cell: dict[int, list] = {}
-    for t, c in zip(tips, cls.tip_cell):
-        # every cell that holds the tip gets its fan, not only ``cls.tip_cell``: a tip on a
-        # node or an edge (a structured mesh, a step of exactly one cell) is in several,
-        # and which of them came first depended on the cell order (the two tips of a
-        # symmetric crack differed by 3e-5 in K_I, and a run on 4 ranks from serial)
-        cells = set(region[_cells_containing(cells_x[region], t.position)].tolist()) | ({int(c)} if c >= 0 else set())
-        for cc in sorted(cells):
-            tip_by_cell.setdefault(cc, []).append((t.position, t.normal))
+    for t in tips:
+        # every cell that holds the tip gets its fan, not only ``cls.tip_cell`` (the first
+        # found by the same test): a tip on a node or an edge (a structured mesh, a step of
+        # exactly one cell) is in several, and which came first depended on the cell order
+        # (the two tips of a symmetric crack differed by 3e-5 in K_I, 4 ranks from serial)
+        for c in region[_cells_containing(cells_x[region], t.position)]:
+            tip_by_cell.setdefault(int(c), []).append((t.position, t.normal))
     split_by_cell: dict[int, list] = {}
     for p, crack in splits:
         _, g = crack.signed_distance_gradient(np.asarray(p, float)[None])

@@ -115,14 +115,15 @@ def build(bg: Background, geo: Geometry, cls: cut.CellClassification, tips: list
         psub = cut.build_subcells(bg.cells_x(partners), keep, pcls, geo.cracks, geo.cavities, tips, opts,
                                   None, splits)
         psub.parent = partners[psub.parent].astype(np.int32)
-        h = np.sqrt(np.abs(cut.triangle_area(bg.cells_x(np.concatenate([region_cells, partners])))).min())
-        sub = cut.join_subcells(sub, psub, GEOM_TOL * h * 10)
     if len(sub.cells):
+        h = np.sqrt(np.abs(cut.triangle_area(bg.cells_x(np.concatenate([region_cells, partners])))).min())
+        merge_tol = GEOM_TOL * h * 10  # that of ``cut.build_subcells``
+        if len(partners):
+            sub = cut.join_subcells(sub, psub, merge_tol)
         # the vertices of crack facets are on the crack to round-off (snapped or cut there):
         # the merging tolerance, not the wider facet test (a crack 1e-7 h off a node row
         # is not on it)
-        h = np.sqrt(np.abs(cut.triangle_area(bg.cells_x(np.unique(sub.parent)))).min())
-        sub = cut.conform_on_cracks(sub, geo.cracks, GEOM_TOL * h * 10)
+        sub = cut.conform_on_cracks(sub, geo.cracks, merge_tol)
     std_cells = np.nonzero(~region & ~cls.inside[:n])[0].astype(np.int32)
     _check_subcells(sub)
     voff = comm.exscan(len(sub.x)) or 0
@@ -149,8 +150,9 @@ def _crack_tolerance(h: np.ndarray, hmin: float) -> np.ndarray:
 def _facet_partners(bg: Background, geo: Geometry, region_cells: np.ndarray) -> np.ndarray:
     """Ghost background cells (local indices) owned by a higher rank that share an edge
     with an owned cell of the cut region, where a crack may run along that edge (its
-    ends within the crack tolerance of the crack's prolonged line, and an end of the
-    edge on the crack or an end of the crack on the edge): copied here so that the
+    ends within the crack tolerance of the crack's prolonged line, and their arc lengths
+    on the crack apart: the edge overlaps the crack, not only its prolongation beyond a
+    tip): copied here so that the
     crack facets on the edge have both sides on one rank (module docstring). A
     superset is harmless: copies carry no cell integral, and only their facets on a
     crack against an owned sub-cell are crack facets."""
@@ -178,14 +180,8 @@ def _facet_partners(bg: Background, geo: Geometry, region_cells: np.ndarray) -> 
     hit = np.zeros(len(facets), dtype=bool)
     for crack in geo.cracks:
         along = np.all([np.abs(crack.signed_distance(fx[:, j], extend=True)) < tol for j in range(2)], axis=0)
-        near = np.any([np.abs(crack.signed_distance(fx[:, j])) < tol for j in range(2)], axis=0)
-        a, b = fx[:, 0], fx[:, 1]
-        ab = b - a
-        tt = np.clip(np.einsum("mpk,mk->mp", crack.points[None] - a[:, None], ab)
-                     / np.einsum("mk,mk->m", ab, ab)[:, None], 0.0, 1.0)
-        d = np.linalg.norm(crack.points[None] - (a[:, None] + tt[..., None] * ab[:, None]), axis=2)
-        near |= (d < tol[:, None]).any(axis=1)
-        hit |= along & near
+        overlap = np.abs(crack.arc_length(fx[:, 0]) - crack.arc_length(fx[:, 1])) > tol
+        hit |= along & overlap
     return np.unique(other[hit]).astype(np.int64)
 
 
