@@ -780,7 +780,7 @@ def sif_study(name: str, ns=SIF_STUDY_N) -> Iterator[dict]:
 
 
 def mesh_study(fn: Callable[..., Iterator[dict]], hs: tuple[float, ...]) -> Iterator[dict]:
-    """The problem ``fn`` on three meshes h in ``hs`` (m, coarse to fine; rows carry ``h``)."""
+    """The problem ``fn`` on the meshes h in ``hs`` (m, coarse to fine; rows carry ``h``)."""
     for h in hs:
         for row in fn(h):
             yield {**row, "h": h}
@@ -788,7 +788,7 @@ def mesh_study(fn: Callable[..., Iterator[dict]], hs: tuple[float, ...]) -> Iter
 
 STUDIES: dict[str, Callable[[], Iterator[dict]]] = {
     **{name: functools.partial(sif_study, name) for name in SIF_PROBLEMS},
-    "closed": functools.partial(mesh_study, closed, (0.4, 0.2, 0.1)),
+    "closed": functools.partial(mesh_study, closed, (0.4, 0.2, 0.1, 0.05)),
     "t-junction": functools.partial(mesh_study, t_junction, (0.04, 0.02, 0.01)),
     "x-junction": functools.partial(mesh_study, x_junction, (0.04, 0.02, 0.01)),
 }
@@ -799,7 +799,7 @@ def study(name: str) -> Iterator[dict]:
     ``SIF_PROBLEMS``, the SIFs on uniform and graded meshes, h = a/15, a/30, a/60,
     against their conforming reference (``sif_study``; rows carry ``n``, ``mesh``,
     ``h_tip``, ``R``, the signed ``error`` relative to the reference K_I and the
-    ``spread``); ``closed``: the problem on three meshes (``mesh_study``); or
+    ``spread``); ``closed``: the problem on four meshes (``mesh_study``); or
     ``robustness`` (``dolfrac.robustness.study``: KGD runs over meshes and paths)."""
     if name == "robustness":
         from dolfrac import robustness

@@ -41,6 +41,30 @@ def test_coulomb_law_in_numpy():
     assert tau[2] == pytest.approx(-tau_c[2]) and tau[3] == pytest.approx(tau_c[3])
 
 
+def test_recovered_contact_traction_behind_a_closed_tip():
+    """``forms.sif.recover_traction``: a linear traction is recovered exactly from the
+    facets beyond the tip cell (the spoiled values inside it ignored), a single open
+    facet in the contact zone is noise, an open zone ends the fit, an open tip has none."""
+    from dolfrac.forms.sif import RECOVERY_BLEND, recover_traction
+
+    h, R = 0.1, 2.0
+    r = np.linspace(0.01, 3.0, 300)
+    L = np.full(len(r), r[1] - r[0])
+    t = np.stack([1e6 + 2e5 * r, -3e5 - 1e4 * r], axis=1)  # at x₁ = −r
+    t[r < h] *= 0.3  # the penalty traction spoiled in the tip cell
+    closed = np.ones(len(r), bool)
+    closed[150] = False  # one open facet at r ≈ 1.5 m
+    rho, A, B = recover_traction(r, -r, t, L, closed, h, R)
+    assert rho == pytest.approx(RECOVERY_BLEND * h)
+    assert A == pytest.approx([1e6, -3e5], rel=1e-9) and B == pytest.approx([-2e5, 1e4], rel=1e-9)
+    closed[(r > 0.6) & (r < 0.8)] = False  # an open zone 2h long: the fit stops at it
+    t[r > 0.6] = 0.0
+    rho, A, B = recover_traction(r, -r, t, L, closed, h, R)
+    assert A == pytest.approx([1e6, -3e5], rel=1e-9) and B == pytest.approx([-2e5, 1e4], rel=1e-9)
+    closed[(r > h) & (r < 0.25)] = False  # open next to the tip: no recovery
+    assert recover_traction(r, -r, t, L, closed, h, R) is None
+
+
 def test_a_tip_that_reaches_a_natural_fracture_is_arrested():
     """The new segment would cross the NF and nothing decides a crossing: the crack ends
     on the NF (a T-junction), no longer a tip, state "arrested"; short of it the tip

@@ -21,15 +21,7 @@ def _fmt(r):
             f"tol {r['tolerance']:g} {'PASS' if r['pass'] else 'FAIL'}")
 
 
-KNOWN_FAILURES: dict[str, str] = {
-    "closed": "closed frictional crack: |K_I| is 1.4 % and 5.1 % of |K_II| (target 1 %), path independent "
-              "(spread 0.2-0.9 %): the penalty interpenetration near the tips, not the integral "
-              "(README, Natural fractures; SIF convergence)",
-}
-
-
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=KNOWN_FAILURES[n]))
-                                  if n in KNOWN_FAILURES else n for n in verification.NAMES])
+@pytest.mark.parametrize("name", verification.NAMES)
 def test_verification_problem(name, verification_rows):
     rows = verification_rows(name)
     print()
@@ -70,6 +62,8 @@ def test_quantities_cover_the_documented_table(verification_rows):
         "kgd-k": ["l, worst step", "w(0), worst step", "p_net(0), worst step", "volume balance"],
         "kgd-m": ["l, worst step", "w(0), worst step", "p_net(0), worst step", "volume balance"],
         "propped": ["aperture vs w_p, L2", "aperture vs w_p, largest", "mean pack stress", "rock stress"],
+        "closed": ["|K_I|/|K_II|, start tip", "|K_I|/|K_II|, end tip", "|K_II| (Pa·m^½), start tip",
+                   "|K_II| (Pa·m^½), end tip"],
     }
     for name, needles in expected.items():
         if name not in verification.NAMES:

@@ -213,7 +213,7 @@ def face_states(es, w: fem.Function, contact: FaceContact) -> dict[str, np.ndarr
     slip g_T = [[u]]·m (m), the touching gap w_0 (its offset, m), σ_N (the penalty),
     the shear traction τ in the sense of g_T and τ_c (Pa), and the state (index into
     ``STATES``: open where σ_N = 0, else stick where |k_T g_T| ≤ τ_c, else slip). Keys:
-    "crack", "facet", "x" (n, 2), "s" (arc length, m), "length" (m), "g_N", "g_T",
+    "crack", "facet", "x" (n, 2), "n" (n, 2), "s" (arc length, m), "length" (m), "g_N", "g_T",
     "w_0", "sigma_N", "tau", "tau_c", "state", "cells" (n, 2) (the cut cells on either
     side)."""
     cols: dict[str, list] = {}
@@ -226,7 +226,7 @@ def face_states(es, w: fem.Function, contact: FaceContact) -> dict[str, np.ndarr
         sigma_n = p.kN * np.maximum(w0 - g_n, 0.0)
         tau, tau_c = p.tau(sigma_n, g_t)
         state = np.where(sigma_n <= 0, 0, np.where(np.abs(p.kT * g_t) <= tau_c, 1, 2))
-        for key, v in (("crack", np.full(len(f), k)), ("facet", f), ("x", xm), ("s", s), ("length", length),
+        for key, v in (("crack", np.full(len(f), k)), ("facet", f), ("x", xm), ("n", n), ("s", s), ("length", length),
                        ("g_N", g_n), ("g_T", g_t), ("w_0", w0), ("sigma_N", sigma_n), ("tau", tau),
                        ("tau_c", tau_c), ("state", state), ("cells", cells)):
             cols.setdefault(key, []).append(v)

@@ -24,8 +24,23 @@ at r = R and u^aux = 0 at the tip (and, for J, u continuous there, where t⁻ = 
     ∫_{Γ±} t_i u_i,1 q dΓ = −∫_{Γ±} ∂₁(t_i q) u_i dΓ,
 
 whose integrand is ∝ √r at the tip for a constant pressure (t = −p ν, ν constant on a
-straight face). The fluid pressure field and the contact tractions keep the direct form
-(``face_term_direct``).
+straight face). The fluid pressure field keeps the direct form (``face_term_direct``).
+
+The penalty contact traction of closed faces is wrong at a closed tip: it vanishes where
+the jump does (the tip element holds no constant interpenetration), overshoots in the
+graded sub-cells next to it (±60 % within h/3 of the tip at h = a/25) and oscillates from
+facet to facet (±10 %). Weighted by ∂₁u^aux ∝ r^(−½), that left |K_I| of a closed sliding
+crack 1.4–7 % of |K_II| at every h. Behind a closed tip the traction is recovered
+(``recover_traction``): the contact tractions of the facets between r = h (the tip
+cell) and the end r_f of the contact zone (at most R) are fitted by t̂(x₁) = A + B x₁
+(least squares, weighted by facet length), and the face term takes
+
+    t = χ t̂ + (1 − χ) t_h,    χ = (1 − r²/ρ²)² for r < ρ = min(r_f, 3h),
+
+the fitted part by parts (t̂ is smooth), the penalty traction t_h directly ((1 − χ) ∝ r²
+removes the singularity). The rigid-contact traction is smooth at a closed tip (no
+singular σ₂₂ or σ₁₂ on the faces of a mode-II tip in stick or Coulomb slip), so the
+fit is its estimate there; an open tip (the facets next to it apart) keeps t_h alone.
 """
 
 from __future__ import annotations
@@ -41,23 +56,38 @@ from dolfrac.forms.elasticity import Material, cut_measures, epsilon, linear_ela
 from dolfrac.xfem import fields, kinds
 
 
+# the recovered contact traction replaces the penalty one within this many tip cells of a
+# closed tip (``recover_traction``). The worst |K_I|/|K_II| of ``verification.closed`` at
+# h = a/25, a/50, a/100: 0.42, 0.01, 0.46 % with 2 cells; 0.08, 0.24, 0.18 % with 3; 0.26,
+# 0.23, 0.26 % with 4. The penalty traction overshoots up to ~2h from the tip. Beyond that it is
+# a valid equilibrium traction: replacing it by the fit over the whole disk gave 0.79, 0.70 %
+# at a/25, a/50, and K_I then moved with the domain radius.
+RECOVERY_BLEND = 3.0
+
+
 @dataclass
 class _TipConstants:
     tip: fem.Constant  # x_tip (m)
     e: fem.Constant  # unit crack direction
     R: fem.Constant  # domain radius (m)
     mode: fem.Constant  # (c_I, c_II, c_T) weights of the auxiliary fields
+    rho2: fem.Constant  # ρ² of the recovered contact traction (m², 0: none; ``recover_traction``)
+    fit: fem.Constant  # (A, B) of the recovered traction t̂ = A + B x₁ of the upper face (Pa, Pa/m)
 
     @classmethod
     def create(cls, msh):
         return cls(fem.Constant(msh, np.zeros(2)), fem.Constant(msh, np.array([1.0, 0.0])),
-                   fem.Constant(msh, 1.0), fem.Constant(msh, np.array([1.0, 0.0, 0.0])))
+                   fem.Constant(msh, 1.0), fem.Constant(msh, np.array([1.0, 0.0, 0.0])),
+                   fem.Constant(msh, 0.0), fem.Constant(msh, np.zeros((2, 2))))
 
-    def set(self, tip_pos, e, R, mode):
+    def set(self, tip_pos, e, R, mode, recovery=None):
         self.tip.value[:] = tip_pos
         self.e.value[:] = e
         self.R.value = R
         self.mode.value[:] = mode
+        rho, A, B = recovery if recovery is not None else (0.0, np.zeros(2), np.zeros(2))
+        self.rho2.value = rho**2
+        self.fit.value[:] = np.stack([A, B], axis=1)
 
 
 def _frame(x, c: _TipConstants):
@@ -110,6 +140,44 @@ def j_integrand(grad_u, sigma, x, c: _TipConstants):
     return ufl.dot(grad_u * c.e, sigma * gq) - W * ufl.dot(c.e, gq)
 
 
+def recovery_weight(x, c: _TipConstants):
+    """χ = (1 − r²/ρ²)² for r < ρ, else 0 (none when ρ = 0): the share of the
+    recovered contact traction in the face term (module docstring)."""
+    d = x - c.tip
+    r2 = ufl.dot(d, d)
+    return ufl.conditional(ufl.lt(r2, c.rho2), (1 - r2 / c.rho2) ** 2, 0.0)
+
+
+def recover_traction(r, x1, t_up, length, closed, h: float, R: float):
+    """(ρ, A, B): the recovered contact traction t̂(x₁) = A + B x₁ (Pa; A, B vectors)
+    on the upper face behind a closed tip and the radius ρ = min(r_f, ``RECOVERY_BLEND``·h)
+    (m) of its weight χ, from the penalty tractions ``t_up`` (n, 2) at the midpoints of
+    the facets of its crack, at the distances r from the tip and x₁ (tip frame, m),
+    their lengths (m) and contact state ``closed`` (bool); h: the tip cell size (m); R:
+    the largest domain radius (m). Fitted by weighted least squares over the closed
+    facets at r in [h, r_f), r_f where the faces beyond h first stay open over a length
+    h (at most R; a single open facet in contact is penalty noise): the whole contact
+    zone, as a fit over a few cells is as noisy as the facets (±10 %); a constant when
+    that window is shorter than h. None for an open tip (r_f < 2h, or no closed facet in
+    the window)."""
+    o = np.argsort(r)
+    r, x1, t_up, length, closed = r[o], x1[o], t_up[o], length[o], closed[o]
+    beyond = r >= h
+    run = np.flatnonzero(np.diff(np.concatenate([[0], (beyond & ~closed).astype(int), [0]])))
+    starts, ends = run[::2], run[1::2]  # the runs of open facets beyond h, in order of r
+    long = [i for i, j in zip(starts, ends) if length[i:j].sum() >= h]
+    rf = min(R, r[long[0]]) if long else R
+    win = beyond & (r < rf) & closed
+    if rf < 2 * h or not win.any():
+        return None
+    X = np.stack([np.ones(win.sum()), x1[win]], axis=1)
+    if np.ptp(x1[win]) < h:
+        X = X[:, :1]
+    sw = np.sqrt(length[win])[:, None]
+    coef = np.linalg.lstsq(X * sw, t_up[win] * sw, rcond=None)[0]
+    return min(rf, RECOVERY_BLEND * h), coef[0], coef[1] if len(coef) > 1 else np.zeros(2)
+
+
 def face_aux_displacement(x, c: _TipConstants, mat: Material, S):
     """u^aux on the crack face of side S = ±1 (θ = Sπ, straight face):
     S (κ + 1) √(r/2π)/(2μ) (c_I x₂ + c_II x₁) (m per unit K^aux, x₁ = e, x₂ = e_z × e).
@@ -148,13 +216,12 @@ class SIFEvaluator:
     radius and mode (all of them are ``fem.Constant``s)."""
 
     def __init__(self, es, mat: Material, u_bg, w, sigma_bg, sigma_cut, pressures: dict[int, float] | None = None,
-                 tractions: list[tuple] = ()):
+                 contact=None):
         """The loaded crack faces: with a fluid, the pressure field on every HF
-        (``fields.pressure``); else ``pressures``, crack index → pressure (Pa); and
-        ``tractions``, [(t, tags)]: the traction t(side) (UFL vector, Pa, on the face of
-        side '+' or '−') on the faces of ``tags``, e.g. the contact tractions of
-        ``forms.contact.FaceContact.tractions``."""
-        self.es, self.mat = es, mat
+        (``fields.pressure``); else ``pressures``, crack index → pressure (Pa); and the
+        contact tractions of ``contact`` (a ``forms.contact.FaceContact``), recovered
+        behind closed tips (module docstring)."""
+        self.es, self.mat, self.w, self.contact = es, mat, w, contact
         bg = es.bg
         self.cb, self.cc = _TipConstants.create(bg.mesh), _TipConstants.create(es.cmesh)
         xb = ufl.SpatialCoordinate(bg.mesh)
@@ -172,7 +239,12 @@ class SIFEvaluator:
             loaded = [(fem.Constant(es.cmesh, float(p)), (kinds.face_tag(k),), face_term)
                       for k, p in (pressures or {}).items()]
         loaded = [(lambda sd, p=p: -p(sd) * n(sd), tags, term) for p, tags, term in loaded]
-        loaded += [(t, tags, face_term_direct) for t, tags in tractions]
+        chi = recovery_weight(xc, self.cc)
+        A, B = self.cc.fit[:, 0], self.cc.fit[:, 1]
+        x1 = _frame(xc, self.cc)[2]
+        for t, tags in contact.tractions(es, w) if contact is not None else ():
+            loaded += [(lambda sd, t=t: t(sd) * (1 - chi(sd)), tags, face_term_direct),
+                       (lambda sd: S(sd) * (A + B * x1(sd)) * chi(sd), tags, face_term)]
         I_cut = J_cut = 0
         for traction, tags, term in loaded:  # the face term: t = −p ν, contact, on the loaded faces inside the disk
             fcut = jcut = 0
@@ -197,11 +269,29 @@ class SIFEvaluator:
         dx = ufl.Measure("dx", domain=self.es.bg.mesh, subdomain_data=tags, metadata={"quadrature_degree": 4})
         return fem.form(self._ufl[name] * dx(1))
 
-    def evaluate(self, tip, radii) -> list[dict]:
-        """[{"R", "KI", "KII", "T", "J", "J_from_K"}] for one ``levelset.Tip`` and each
-        domain radius R (m) in ``radii``; T = σ⁰₁₁ − σ⁰₂₂ (Pa), the stress difference of
-        the constant term of the near-tip field in the tip frame (the T-stress of a crack
-        with traction-free faces)."""
+    def _recovery(self, tip, s0: float, h: float, R: float):
+        """``recover_traction`` behind ``tip`` from the penalty tractions at the facet
+        midpoints of its crack (``forms.contact.face_states``, every rank's); the upper
+        face (side +1) is the crack's left one if s0 > 0."""
+        from dolfrac.forms.contact import face_states
+
+        if self.contact is None or tip.crack not in self.contact.params:
+            return None
+        fs = face_states(self.es, self.w, self.contact)
+        k = fs["crack"] == tip.crack
+        x, L = fs["x"][k], fs["length"][k]
+        n = fs["n"][k]
+        t_left = fs["sigma_N"][k][:, None] * n - fs["tau"][k][:, None] * np.stack([n[:, 1], -n[:, 0]], axis=1)
+        d = x - tip.position
+        cols = [np.linalg.norm(d, axis=1), d @ tip.direction, s0 * t_left, L, fs["state"][k] > 0]
+        cols = [np.concatenate(self.es.comm.allgather(v)) for v in cols]
+        return recover_traction(*cols, h, R)
+
+    def evaluate(self, tip, radii, h: float) -> list[dict]:
+        """[{"R", "KI", "KII", "T", "J", "J_from_K"}] for one ``levelset.Tip`` (its cell
+        of size h, m) and each domain radius R (m) in ``radii``; T = σ⁰₁₁ − σ⁰₂₂ (Pa),
+        the stress difference of the constant term of the near-tip field in the tip frame
+        (the T-stress of a crack with traction-free faces)."""
         comm = self.es.comm
         es = self.es
         # background cells of the standard region that meet the largest disk (the weight
@@ -221,6 +311,7 @@ class SIFEvaluator:
         self.side.x.array[self.side.function_space.dofmap.list[:nc, 0]] = np.where(
             s0 * crack.signed_distance(cent) > 0, 1.0, -1.0)
         self.side.x.scatter_forward()
+        recovery = self._recovery(tip, s0, h, max(radii))
         fI, fJ = self._bg("I_bg", cells), self._bg("J_bg", cells)
         # the coefficients (fields, enrichment values, sides) are the same for every radius
         # and mode: packed once (packing them at each of the 18 assemblies was a third of it)
@@ -235,7 +326,7 @@ class SIFEvaluator:
             for name, mode, scale in (("KI", (1.0, 0.0, 0.0), 0.5), ("KII", (0.0, 1.0, 0.0), 0.5),
                                       ("T", (0.0, 0.0, 1.0), 1.0)):
                 for c in (self.cb, self.cc):
-                    c.set(tip.position, tip.direction, R, mode)
+                    c.set(tip.position, tip.direction, R, mode, recovery)
                 val = integral(fI) + integral(self.I_cut)
                 out[name] = comm.allreduce(val, op=MPI.SUM) * self.mat.E_prime * scale
             J = integral(fJ) + integral(self.J_cut)

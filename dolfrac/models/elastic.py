@@ -59,11 +59,6 @@ class State:
     sif_evaluator: SIFEvaluator | None = None  # built on the first ``sifs`` (its forms serve every re-solve)
     contact: FaceContact | None = None  # the contact law on crack faces the state was solved with
 
-    def face_tractions(self) -> list[tuple]:
-        """[(t(side), tags)] of the contact on crack faces (``FaceContact.tractions``), for
-        the face term of the interaction integral; [] without contact."""
-        return self.contact.tractions(self.es, self.w) if self.contact is not None else []
-
 
 class ElasticModel:
     """Linear elastic rock on a background mesh, under ``loads`` and ``constraints``."""
@@ -214,12 +209,12 @@ class ElasticModel:
         if state.sif_evaluator is None:
             state.sif_evaluator = SIFEvaluator(es, self.material, state.u_bg, state.w, state.sigma_bg,
                                                state.sigma_cut, pressures=self.loads.pressures,
-                                               tractions=state.face_tractions())
+                                               contact=state.contact)
         ev = state.sif_evaluator
         out = []
         for t, tip in enumerate(es.tips):
             R_max = self.sif_domain_radius(es.geo, tip, es.tip_h[t])
-            rows = ev.evaluate(tip, [f * R_max for f in radii])
+            rows = ev.evaluate(tip, [f * R_max for f in radii], es.tip_h[t])
             KI = np.array([r["KI"] for r in rows])
             ref = max(abs(KI[-1]), 1e-300)
             out.append({"tip": t, "crack": tip.crack, "end": tip.end, "position": tip.position.tolist(),
