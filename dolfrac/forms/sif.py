@@ -269,29 +269,41 @@ class SIFEvaluator:
         dx = ufl.Measure("dx", domain=self.es.bg.mesh, subdomain_data=tags, metadata={"quadrature_degree": 4})
         return fem.form(self._ufl[name] * dx(1))
 
-    def _recovery(self, tip, s0: float, h: float, R: float):
-        """``recover_traction`` behind ``tip`` from the penalty tractions at the facet
-        midpoints of its crack (``forms.contact.face_states``, every rank's); the upper
-        face (side +1) is the crack's left one if s0 > 0."""
+    def contact_faces(self) -> dict[str, np.ndarray] | None:
+        """The contact state at the midpoints of the facets of every crack with contact
+        (``forms.contact.face_states``, every rank's): "crack", "x", "length", "t_left"
+        (the traction on the face on the crack's left, Pa) and "closed"; None without
+        contact. Taken once per solved state for all its tips (``evaluate``)."""
         from dolfrac.forms.contact import face_states
 
-        if self.contact is None or tip.crack not in self.contact.params:
+        if self.contact is None:
             return None
         fs = face_states(self.es, self.w, self.contact)
-        k = fs["crack"] == tip.crack
-        x, L = fs["x"][k], fs["length"][k]
-        n = fs["n"][k]
-        t_left = fs["sigma_N"][k][:, None] * n - fs["tau"][k][:, None] * np.stack([n[:, 1], -n[:, 0]], axis=1)
-        d = x - tip.position
-        cols = [np.linalg.norm(d, axis=1), d @ tip.direction, s0 * t_left, L, fs["state"][k] > 0]
-        cols = [np.concatenate(self.es.comm.allgather(v)) for v in cols]
-        return recover_traction(*cols, h, R)
+        n = fs["n"]
+        t_left = fs["sigma_N"][:, None] * n - fs["tau"][:, None] * np.stack([n[:, 1], -n[:, 0]], axis=1)
+        cols = {"crack": fs["crack"], "x": fs["x"], "length": fs["length"], "t_left": t_left,
+                "closed": fs["state"] > 0}
+        return {k: np.concatenate(self.es.comm.allgather(v)) for k, v in cols.items()}
 
-    def evaluate(self, tip, radii, h: float) -> list[dict]:
+    @staticmethod
+    def _recovery(faces, tip, s0: float, h: float, R: float):
+        """``recover_traction`` behind ``tip`` from the contact ``faces`` of its crack;
+        the upper face (side +1) is the crack's left one if s0 > 0."""
+        if faces is None:
+            return None
+        k = faces["crack"] == tip.crack
+        if not k.any():
+            return None
+        d = faces["x"][k] - tip.position
+        return recover_traction(np.linalg.norm(d, axis=1), d @ tip.direction, s0 * faces["t_left"][k],
+                                faces["length"][k], faces["closed"][k], h, R)
+
+    def evaluate(self, tip, radii, h: float, faces=None) -> list[dict]:
         """[{"R", "KI", "KII", "T", "J", "J_from_K"}] for one ``levelset.Tip`` (its cell
         of size h, m) and each domain radius R (m) in ``radii``; T = σ⁰₁₁ − σ⁰₂₂ (Pa),
         the stress difference of the constant term of the near-tip field in the tip frame
-        (the T-stress of a crack with traction-free faces)."""
+        (the T-stress of a crack with traction-free faces). ``faces``: the
+        ``contact_faces`` of the solved state (taken here if None)."""
         comm = self.es.comm
         es = self.es
         # background cells of the standard region that meet the largest disk (the weight
@@ -311,7 +323,7 @@ class SIFEvaluator:
         self.side.x.array[self.side.function_space.dofmap.list[:nc, 0]] = np.where(
             s0 * crack.signed_distance(cent) > 0, 1.0, -1.0)
         self.side.x.scatter_forward()
-        recovery = self._recovery(tip, s0, h, max(radii))
+        recovery = self._recovery(self.contact_faces() if faces is None else faces, tip, s0, h, max(radii))
         fI, fJ = self._bg("I_bg", cells), self._bg("J_bg", cells)
         # the coefficients (fields, enrichment values, sides) are the same for every radius
         # and mode: packed once (packing them at each of the 18 assemblies was a third of it)

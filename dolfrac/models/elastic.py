@@ -211,10 +211,11 @@ class ElasticModel:
                                                state.sigma_cut, pressures=self.loads.pressures,
                                                contact=state.contact)
         ev = state.sif_evaluator
+        faces = ev.contact_faces()
         out = []
         for t, tip in enumerate(es.tips):
             R_max = self.sif_domain_radius(es.geo, tip, es.tip_h[t])
-            rows = ev.evaluate(tip, [f * R_max for f in radii], es.tip_h[t])
+            rows = ev.evaluate(tip, [f * R_max for f in radii], es.tip_h[t], faces)
             KI = np.array([r["KI"] for r in rows])
             ref = max(abs(KI[-1]), 1e-300)
             out.append({"tip": t, "crack": tip.crack, "end": tip.end, "position": tip.position.tolist(),
