@@ -298,12 +298,12 @@ class SIFEvaluator:
         return recover_traction(np.linalg.norm(d, axis=1), d @ tip.direction, s0 * faces["t_left"][k],
                                 faces["length"][k], faces["closed"][k], h, R)
 
-    def evaluate(self, tip, radii, h: float, faces=None) -> list[dict]:
+    def evaluate(self, tip, radii, h: float, faces) -> list[dict]:
         """[{"R", "KI", "KII", "T", "J", "J_from_K"}] for one ``levelset.Tip`` (its cell
         of size h, m) and each domain radius R (m) in ``radii``; T = σ⁰₁₁ − σ⁰₂₂ (Pa),
         the stress difference of the constant term of the near-tip field in the tip frame
         (the T-stress of a crack with traction-free faces). ``faces``: the
-        ``contact_faces`` of the solved state (taken here if None)."""
+        ``contact_faces`` of the solved state."""
         comm = self.es.comm
         es = self.es
         # background cells of the standard region that meet the largest disk (the weight
@@ -323,7 +323,7 @@ class SIFEvaluator:
         self.side.x.array[self.side.function_space.dofmap.list[:nc, 0]] = np.where(
             s0 * crack.signed_distance(cent) > 0, 1.0, -1.0)
         self.side.x.scatter_forward()
-        recovery = self._recovery(self.contact_faces() if faces is None else faces, tip, s0, h, max(radii))
+        recovery = self._recovery(faces, tip, s0, h, max(radii))
         fI, fJ = self._bg("I_bg", cells), self._bg("J_bg", cells)
         # the coefficients (fields, enrichment values, sides) are the same for every radius
         # and mode: packed once (packing them at each of the 18 assemblies was a third of it)
