@@ -72,7 +72,7 @@ SIZE_TOLERANCE = 0.15
 PHASES = ("meshing", "model setup", "classify+node sets", "cut+integration mesh", "P",
           "forms (cold JIT)", "forms (cached)", "assembly", "PtAP", "solve", "SIF", "plain solve")
 OVERHEAD = ("cut+integration mesh", "P", "assembly", "PtAP")
-KSP_OPTIONS = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
+KSP_OPTIONS = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps", **slv.ONE_FACTORISATION}
 
 
 def mesh_size(n_cells: int) -> float:
@@ -113,13 +113,13 @@ def time_ksp(K: PETSc.Mat, b: PETSc.Vec, x: PETSc.Vec, prefix: str, repeat: int 
         ksp = PETSc.KSP().create(comm)
         ksp.setOptionsPrefix(prefix)
         ksp.setOperators(K)
-        with slv.options_set(prefix, KSP_OPTIONS):
+        with slv.options_set(prefix, KSP_OPTIONS):  # MUMPS reads its options in setUp
             ksp.setFromOptions()
-        comm.Barrier()
-        t0 = time.perf_counter()
-        ksp.setUp()
-        ksp.solve(b, x)
-        t = _max(comm, time.perf_counter() - t0)
+            comm.Barrier()
+            t0 = time.perf_counter()
+            ksp.setUp()
+            ksp.solve(b, x)
+            t = _max(comm, time.perf_counter() - t0)
         reason = ksp.getConvergedReason()
         ksp.destroy()
         if reason <= 0:

@@ -49,6 +49,12 @@ DEFAULT_OPTIONS = {
     "pc_type": "lu",
     "pc_factor_mat_solver_type": "mumps",
 }
+# a linear problem factorises each matrix once: there MUMPS's analysis dominates, and AMD
+# (ICNTL(7) = 0) analyses much faster than the default (METIS) for little more fill. Measured
+# on the enriched Griffith system (one rank): 0.25 s against 0.39 s at 50k cells, 1.32 s against
+# 1.84 s at 200k (2 ranks: 1.13 s against 1.82 s); a Newton solve refactorises with the analysis
+# kept, where METIS's factors are faster at 200k (0.92 s against 1.39 s a factorisation).
+ONE_FACTORISATION = {"mat_mumps_icntl_7": 0}
 
 
 @contextmanager
@@ -235,13 +241,14 @@ class EnrichedProblem:
 
     def _set_options(self, options: dict) -> None:
         """Set the options (defaults where the caller set nothing) under the prefix and
-        ``setFromOptions`` (``options_set``)."""
+        ``setFromOptions`` (``options_set``); they are set again around each solve."""
         opts = dict(DEFAULT_OPTIONS)
         if self.linear:
-            opts["snes_type"] = "ksponly"
+            opts.update(snes_type="ksponly", **ONE_FACTORISATION)
             opts.pop("snes_linesearch_type")
         opts.update(options)
         self.damping = float(opts.get("snes_linesearch_maxlambda", opts.get("snes_linesearch_damping", 1.0)))
+        self.options = opts
         self.snes.setOptionsPrefix(self.prefix)
         with options_set(self.prefix, opts):
             self.snes.setFromOptions()
@@ -408,7 +415,10 @@ class EnrichedProblem:
         t0, inner = time.perf_counter(), tm["assembly"] + tm["PtAP"] + tm["residual"] + tm["constraints"]
         self.counters.solves += 1
         try:
-            self.snes.solve(None, self.x)
+            # set again while solving: the factorisation reads its options (e.g. MUMPS's
+            # mat_mumps_icntl_*) when PCSetUp creates it, inside the solve
+            with options_set(self.prefix, self.options):
+                self.snes.solve(None, self.x)
         except PETSc.Error as exc:  # e.g. a singular factorisation inside MUMPS
             self.counters.iterations += self.snes.getIterationNumber()
             self.counters.failures += 1
