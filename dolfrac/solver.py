@@ -50,10 +50,11 @@ DEFAULT_OPTIONS = {
     "pc_factor_mat_solver_type": "mumps",
 }
 # a linear problem factorises each matrix once: there MUMPS's analysis dominates, and AMD
-# (ICNTL(7) = 0) analyses much faster than the default (METIS) for little more fill. Measured
-# on the enriched Griffith system (one rank): 0.25 s against 0.39 s at 50k cells, 1.32 s against
-# 1.84 s at 200k (2 ranks: 1.13 s against 1.82 s); a Newton solve refactorises with the analysis
-# kept, where METIS's factors are faster at 200k (0.92 s against 1.39 s a factorisation).
+# (ICNTL(7) = 0) analyses much faster than the default (METIS), though its factors take longer
+# to compute. Measured on the enriched Griffith system (one rank, analysis + factorisation +
+# solve): 0.25 s against 0.39 s at 50k cells, 1.32 s against 1.84 s at 200k (2 ranks: 1.13 s
+# against 1.82 s); a Newton solve refactorises with the analysis kept, where METIS is faster
+# at 200k (0.93 s against 1.39 s a factorisation), so it keeps the default.
 ONE_FACTORISATION = {"mat_mumps_icntl_7": 0}
 
 
