@@ -211,11 +211,12 @@ def face_states(es, w: fem.Function, contact: FaceContact) -> dict[str, np.ndarr
     ``contact``, oriented by each crack (n its left normal, m = (n₂, −n₁) its direction
     of increasing arc length): jump [[u]] = u(left) − u(right), gap g_N = [[u]]·n and
     slip g_T = [[u]]·m (m), the touching gap w_0 (its offset, m), σ_N (the penalty),
-    the shear traction τ in the sense of g_T and τ_c (Pa), and the state (index into
+    the shear traction τ in the sense of g_T and τ_c (Pa), the traction σ_N n − τ m on
+    the left face (Pa; the right one carries its opposite), and the state (index into
     ``STATES``: open where σ_N = 0, else stick where |k_T g_T| ≤ τ_c, else slip). Keys:
-    "crack", "facet", "x" (n, 2), "n" (n, 2), "s" (arc length, m), "length" (m), "g_N", "g_T",
-    "w_0", "sigma_N", "tau", "tau_c", "state", "cells" (n, 2) (the cut cells on either
-    side)."""
+    "crack", "facet", "x" (n, 2), "s" (arc length, m), "length" (m), "g_N", "g_T",
+    "w_0", "sigma_N", "tau", "tau_c", "t_left" (n, 2), "state", "cells" (n, 2) (the cut
+    cells on either side)."""
     cols: dict[str, list] = {}
     for k, p in contact.params.items():
         f, xm, length, cells, n = _facet_frames(es, k)
@@ -226,8 +227,9 @@ def face_states(es, w: fem.Function, contact: FaceContact) -> dict[str, np.ndarr
         sigma_n = p.kN * np.maximum(w0 - g_n, 0.0)
         tau, tau_c = p.tau(sigma_n, g_t)
         state = np.where(sigma_n <= 0, 0, np.where(np.abs(p.kT * g_t) <= tau_c, 1, 2))
-        for key, v in (("crack", np.full(len(f), k)), ("facet", f), ("x", xm), ("n", n), ("s", s), ("length", length),
+        t_left = sigma_n[:, None] * n - tau[:, None] * np.stack([n[:, 1], -n[:, 0]], axis=1)
+        for key, v in (("crack", np.full(len(f), k)), ("facet", f), ("x", xm), ("s", s), ("length", length),
                        ("g_N", g_n), ("g_T", g_t), ("w_0", w0), ("sigma_N", sigma_n), ("tau", tau),
-                       ("tau_c", tau_c), ("state", state), ("cells", cells)):
+                       ("tau_c", tau_c), ("t_left", t_left), ("state", state), ("cells", cells)):
             cols.setdefault(key, []).append(v)
     return {k: np.concatenate(v) for k, v in cols.items()}

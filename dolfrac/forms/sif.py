@@ -272,18 +272,14 @@ class SIFEvaluator:
     def contact_faces(self) -> dict[str, np.ndarray] | None:
         """The contact state at the midpoints of the facets of every crack with contact
         (``forms.contact.face_states``, every rank's): "crack", "x", "length", "t_left"
-        (the traction on the face on the crack's left, Pa) and "closed"; None without
-        contact. Taken once per solved state for all its tips (``evaluate``)."""
+        (Pa) and "closed"; None without contact. Taken once per solved state for all its tips (``evaluate``)."""
         from dolfrac.forms.contact import face_states
 
         if self.contact is None:
             return None
         fs = face_states(self.es, self.w, self.contact)
-        n = fs["n"]
-        t_left = fs["sigma_N"][:, None] * n - fs["tau"][:, None] * np.stack([n[:, 1], -n[:, 0]], axis=1)
-        cols = {"crack": fs["crack"], "x": fs["x"], "length": fs["length"], "t_left": t_left,
-                "closed": fs["state"] > 0}
-        return {k: np.concatenate(self.es.comm.allgather(v)) for k, v in cols.items()}
+        fs["closed"] = fs["state"] > 0
+        return {k: np.concatenate(self.es.comm.allgather(fs[k])) for k in ("crack", "x", "length", "t_left", "closed")}
 
     @staticmethod
     def _recovery(faces, tip, s0: float, h: float, R: float):

@@ -152,10 +152,9 @@ def _facet_partners(bg: Background, geo: Geometry, region_cells: np.ndarray) -> 
     with an owned cell of the cut region, where a crack may run along that edge (its
     ends within the crack tolerance of the crack's prolonged line, and their arc lengths
     on the crack apart: the edge overlaps the crack, not only its prolongation beyond a
-    tip): copied here so that the
-    crack facets on the edge have both sides on one rank (module docstring). A
-    superset is harmless: copies carry no cell integral, and only their facets on a
-    crack against an owned sub-cell are crack facets."""
+    tip): copied here so that the crack facets on the edge have both sides on one rank
+    (module docstring). A superset is harmless: copies carry no cell integral, and only
+    their facets on a crack against an owned sub-cell are crack facets."""
     msh = bg.mesh
     n = bg.n_owned
     hmin = bg.hmin  # collective
